@@ -13,8 +13,10 @@ class AbsmcError(Exception):
 
 
 class RobotModelError(AbsmcError):
-    """A robot model cannot be built: missing, unreadable or malformed URDF, no movable
-    joint, unsupported structure."""
+    """A robot model cannot be built.
+
+    Missing, unreadable or malformed URDF, no movable joint, unsupported structure.
+    """
 
 
 class UnknownRobotError(RobotModelError):

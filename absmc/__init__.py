@@ -1,0 +1,88 @@
+"""absmc: adaptive backstepping sliding mode control with a disturbance observer.
+
+Yang, Li & Tan (SPIE 12506, 2022), for any URDF arm, on Pinocchio.
+"""
+
+from absmc.controllers import (
+    ABSMC,
+    CONTROLLERS,
+    NDOABSMC,
+    SMC,
+    AdaptiveBacksteppingSMC,
+    Controller,
+    make_controller,
+)
+from absmc.disturbances import (
+    ConstantDisturbance,
+    Disturbance,
+    SinusoidDisturbance,
+    SmoothRandomDisturbance,
+    StepDisturbance,
+    ViscousFriction,
+    paper_disturbance,
+)
+from absmc.errors import (
+    AbsmcError,
+    ConfigurationError,
+    ControllerStateError,
+    DivergenceError,
+    GainsError,
+    NonFiniteError,
+    OutputError,
+    ReferenceLimitError,
+    RobotModelError,
+    ShapeError,
+    UnknownRobotError,
+)
+from absmc.gains import Gains
+from absmc.observers import (
+    DisturbanceObserver,
+    NonlinearDisturbanceObserver,
+    ObserverConditionWarning,
+)
+from absmc.references import FunctionReference, Reference, SinusoidReference, paper_reference
+from absmc.robot import DynamicsTerms, Robot, load_robot
+from absmc.simulate import SimulationResult, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ABSMC",
+    "CONTROLLERS",
+    "NDOABSMC",
+    "SMC",
+    "AbsmcError",
+    "AdaptiveBacksteppingSMC",
+    "ConfigurationError",
+    "ConstantDisturbance",
+    "Controller",
+    "ControllerStateError",
+    "Disturbance",
+    "DisturbanceObserver",
+    "DivergenceError",
+    "DynamicsTerms",
+    "FunctionReference",
+    "Gains",
+    "GainsError",
+    "NonFiniteError",
+    "NonlinearDisturbanceObserver",
+    "ObserverConditionWarning",
+    "OutputError",
+    "Reference",
+    "ReferenceLimitError",
+    "Robot",
+    "RobotModelError",
+    "ShapeError",
+    "SimulationResult",
+    "SinusoidDisturbance",
+    "SinusoidReference",
+    "SmoothRandomDisturbance",
+    "StepDisturbance",
+    "UnknownRobotError",
+    "ViscousFriction",
+    "load_robot",
+    "make_controller",
+    "paper_disturbance",
+    "paper_reference",
+    "simulate",
+]

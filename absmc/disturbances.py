@@ -1,0 +1,138 @@
+"""Disturbances d(t, q, q̇) acting on the plant: M q̈ + C q̇ + G = τ + d (SPEC §1, §5).
+
+Each is a small object called as ``d(t, q, v)`` that returns an (nv,) array in [N·m];
+``+`` composes them.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from absmc.errors import ConfigurationError, NonFiniteError
+
+
+def _finite(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"disturbance {name} = {value!r} must be finite")
+    return arr
+
+
+class Disturbance(ABC):
+    """A joint-space disturbance d(t, q, q̇) in [N·m]."""
+
+    @abstractmethod
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """D at time t [s] and state (q, q̇): an array shaped like v."""
+
+    def __add__(self, other: Disturbance) -> Disturbance:
+        return SumOfDisturbances(self, other)
+
+
+class SumOfDisturbances(Disturbance):
+    """d = d_1 + d_2 + ..."""
+
+    def __init__(self, *terms: Disturbance):
+        self.terms: tuple[Disturbance, ...] = ()
+        for term in terms:
+            self.terms += term.terms if isinstance(term, SumOfDisturbances) else (term,)
+
+    def __call__(self, t, q, v):
+        """Sum of the terms."""
+        out = np.zeros_like(v, dtype=float)
+        for term in self.terms:
+            out = out + term(t, q, v)
+        return out
+
+
+class ViscousFriction(Disturbance):
+    """d = −k q̇ (paper §4: k = diag(1.5, 1.5)), k scalar or (nv,) in [N·m·s/rad]."""
+
+    def __init__(self, coefficient):
+        self.coefficient = _finite("coefficient", coefficient)
+
+    def __call__(self, t, q, v):
+        """−k q̇."""
+        return -self.coefficient * v
+
+
+class SinusoidDisturbance(Disturbance):
+    """d = a sin(ω t + φ): a [N·m], ω [rad/s], φ [rad]; each scalar or (nv,)."""
+
+    def __init__(self, amplitude, omega, phase=0.0):
+        self.amplitude = _finite("amplitude", amplitude)
+        self.omega = _finite("omega", omega)
+        self.phase = _finite("phase", phase)
+
+    def __call__(self, t, q, v):
+        """A sin(ω t + φ)."""
+        return np.broadcast_to(self.amplitude * np.sin(self.omega * t + self.phase),
+                               np.shape(v)).astype(float)
+
+
+class ConstantDisturbance(Disturbance):
+    """d = d0, scalar or (nv,) in [N·m]."""
+
+    def __init__(self, value):
+        self.value = _finite("value", value)
+
+    def __call__(self, t, q, v):
+        """d0."""
+        return np.broadcast_to(self.value, np.shape(v)).astype(float)
+
+
+class StepDisturbance(Disturbance):
+    """d = d0 for t ≥ t0, 0 before; d0 scalar or (nv,) in [N·m], t0 in [s]."""
+
+    def __init__(self, value, t0: float):
+        self.value = _finite("value", value)
+        self.t0 = float(_finite("t0", t0))
+
+    def __call__(self, t, q, v):
+        """d0 after t0."""
+        return np.broadcast_to(self.value if t >= self.t0 else 0.0 * self.value,
+                               np.shape(v)).astype(float)
+
+
+class SmoothRandomDisturbance(Disturbance):
+    """A seeded smooth random signal (SPEC §5).
+
+    On each joint, the sum of n sinusoids with amplitudes uniform in [a_lo, a_hi]
+    [N·m], frequencies uniform in [ω_lo, ω_hi] [rad/s] and phases uniform in [0, 2π).
+
+    Args:
+        nv: Number of joints; each draws its own sinusoids.
+        seed: Seed of the NumPy generator that draws them.
+        n_terms: Number of sinusoids per joint.
+        amplitude: (a_lo, a_hi) in [N·m].
+        omega: (ω_lo, ω_hi) in [rad/s].
+    """
+
+    def __init__(self, nv: int, seed: int = 0, n_terms: int = 5,
+                 amplitude: tuple[float, float] = (0.0, 0.2),
+                 omega: tuple[float, float] = (0.5, 5.0)):
+        if nv < 1 or n_terms < 1:
+            raise ConfigurationError(f"need nv ≥ 1 and n_terms ≥ 1, got {nv}, {n_terms}")
+        rng = np.random.default_rng(seed)
+        self.seed = seed
+        self.amplitudes = rng.uniform(*amplitude, size=(n_terms, nv))
+        self.omegas = rng.uniform(*omega, size=(n_terms, nv))
+        self.phases = rng.uniform(0.0, 2 * np.pi, size=(n_terms, nv))
+
+    def __call__(self, t, q, v):
+        """Σ a_i sin(ω_i t + φ_i) per joint."""
+        return np.sum(self.amplitudes * np.sin(self.omegas * t + self.phases), axis=0)
+
+
+def paper_disturbance(seed: int = 0, nv: int = 2, scale: float = 1.0) -> Disturbance:
+    """SPEC §5: d = −1.5 q̇ + 2 sin(t) + w(t) on each joint, w seeded smooth random.
+
+    Args:
+        seed: Seed of w.
+        nv: Number of joints.
+        scale: Multiplies the torque amplitudes (2 N·m and w's 0.2 N·m) and the friction.
+    """
+    return (ViscousFriction(1.5 * scale) + SinusoidDisturbance(2.0 * scale, 1.0)
+            + SmoothRandomDisturbance(nv, seed, amplitude=(0.0, 0.2 * scale)))

@@ -1,0 +1,132 @@
+"""Controller and observer gains: a frozen, validated value (SPEC §2, §3).
+
+Each gain is a positive scalar or a per-joint vector of positive values. The design
+condition Q ≻ 0 of SPEC §2,
+
+.. math::
+
+    Q = \\begin{bmatrix} c_1 + k_1 & -\\tfrac12 \\\\ -\\tfrac12 & \\gamma \\end{bmatrix}
+    \\succ 0 \\iff c_1 + k_1 > 0 \\text{ and } \\gamma (c_1 + k_1) > \\tfrac14,
+
+is checked per joint when the gains are made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+from absmc.errors import GainsError, ShapeError
+
+_GAIN_DOCS = {
+    "c1": "backstepping gain c1 (virtual control α1 = c1 z1) [1/s]",
+    "k1": "sliding-surface gain k1 (s = k1 z1 + z2) [1/s]",
+    "gamma": "reaching-law gain γ (ṡ = −γ s − δγ sat(s/ρ) + ...) [1/s]",
+    "delta": "switching gain factor δ (switching term δγ sat(s/ρ)) [rad/s]",
+    "eta": "adaptation gain η (dD̂/dt = η M⁻ᵀ s)",
+    "rho": "boundary-layer width ρ of sat(s/ρ) [rad/s]",
+    "eps": "observer gain ε (φ(q̇) = ε X q̇, L = ε X M⁻¹) [kg·m²/s]",
+}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The gains of the three controllers and the observer; shared across methods.
+
+    Every field is a positive float or a tuple of positive floats, one per joint.
+    Construction validates them and raises :class:`~absmc.errors.GainsError` naming the
+    failed condition.
+
+    Attributes:
+        c1: Backstepping gain c1 in [1/s] (paper eq. 12).
+        k1: Sliding-surface gain k1 in [1/s]: s = k1 z1 + z2 (paper §3.2).
+        gamma: Reaching gain γ in [1/s] (paper eq. 15).
+        delta: Switching factor δ; the switching term is δ γ sat(s/ρ) in [rad/s²].
+        eta: Adaptation gain η of dD̂/dt = η M⁻ᵀ s (paper §3.3).
+        rho: Boundary-layer width ρ in [rad/s] (paper eq. 16).
+        eps: Observer gain ε of the NDO in [kg·m²/s] (paper eq. 5, 7); one number.
+    """
+
+    c1: float | tuple[float, ...] = 4.0
+    k1: float | tuple[float, ...] = 6.0
+    gamma: float | tuple[float, ...] = 8.0
+    delta: float | tuple[float, ...] = 1.0
+    eta: float | tuple[float, ...] = 20.0
+    rho: float | tuple[float, ...] = 0.8
+    eps: float = 80.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            arr = np.asarray(value, dtype=float) if _is_numeric(value) else None
+            if arr is None or arr.ndim > 1 or arr.size == 0:
+                raise GainsError(f"gain {f.name} must be a number or a list of numbers, "
+                                 f"got {value!r}")
+            if not np.all(np.isfinite(arr)):
+                raise GainsError(f"gain {f.name} = {value!r} is not finite")
+            if np.any(arr <= 0):
+                raise GainsError(f"gain {f.name} = {value!r} must be > 0 "
+                                 f"({_GAIN_DOCS[f.name]})")
+            object.__setattr__(self, f.name, float(arr) if arr.ndim == 0 else tuple(arr.tolist()))
+        if isinstance(self.eps, tuple):
+            raise GainsError("gain eps must be one number: the NDO's convergence proof needs "
+                             "L = ε X M⁻¹ with a scalar ε (SPEC §3)")
+        sizes = {len(v) for v in self._values() if isinstance(v, tuple)}
+        if len(sizes) > 1:
+            raise GainsError(f"per-joint gains have different lengths {sorted(sizes)}")
+        lam = np.asarray(self.c1) + np.asarray(self.k1)
+        qdet = np.asarray(self.gamma) * lam
+        if np.any(qdet <= 0.25):
+            i = int(np.flatnonzero(np.atleast_1d(qdet <= 0.25))[0])
+            raise GainsError(
+                "gains break Q ≻ 0 (SPEC §2): need γ (c1 + k1) > 1/4, got "
+                f"{float(np.atleast_1d(qdet)[i]):.4g} (joint index {i})"
+            )
+
+    def _values(self):
+        return [getattr(self, f.name) for f in fields(self)]
+
+    def replace(self, **changes) -> Gains:
+        """A copy with some gains changed (validated again)."""
+        return replace(self, **changes)
+
+    def for_joints(self, n: int) -> dict[str, np.ndarray]:
+        """Every gain as an (n,) array, for a robot with n velocity coordinates.
+
+        Raises:
+            ShapeError: A per-joint gain does not have n entries.
+        """
+        out = {}
+        for f in fields(self):
+            value = np.asarray(getattr(self, f.name), dtype=float)
+            if value.ndim == 1 and value.size != n:
+                raise ShapeError(f"gain {f.name} has {value.size} entries but the robot has nv={n}")
+            out[f.name] = np.broadcast_to(value, (n,)).copy()
+        return out
+
+    @property
+    def lam(self) -> float | tuple[float, ...]:
+        """The sliding-surface slope λ = c1 + k1 [1/s] (s = ż1 + λ z1)."""
+        lam = np.asarray(self.c1) + np.asarray(self.k1)
+        return float(lam) if lam.ndim == 0 else tuple(lam.tolist())
+
+    def to_dict(self) -> dict:
+        """Plain dict for JSON output."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def paper(cls) -> Gains:
+        """The gains absmc uses on the paper's scenario (README: "How the gains were chosen").
+
+        The paper fixes ε = 80 (its "gain matrix Λ") and ρ = 0.8; the others are ours.
+        """
+        return cls()
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True

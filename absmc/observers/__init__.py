@@ -1,0 +1,6 @@
+"""Disturbance observers: estimate d in M q̈ + C q̇ + G = τ + d (SPEC §3)."""
+
+from absmc.observers.base import DisturbanceObserver
+from absmc.observers.ndo import NonlinearDisturbanceObserver, ObserverConditionWarning
+
+__all__ = ["DisturbanceObserver", "NonlinearDisturbanceObserver", "ObserverConditionWarning"]

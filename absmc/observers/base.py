@@ -1,0 +1,36 @@
+"""The interface every disturbance observer implements."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from absmc.robot import DynamicsTerms
+
+
+class DisturbanceObserver(ABC):
+    """Estimates the lumped disturbance d of SPEC §1 once per control period.
+
+    The controller calls :meth:`reset` with the initial state, then :meth:`update` once
+    per period with the measured state, the dynamics terms at it and the torque it
+    applied over the period that just ended.
+    """
+
+    #: Current estimate d̂ (nv,) in [N·m].
+    d_hat: np.ndarray
+
+    @abstractmethod
+    def reset(self, nv: int) -> None:
+        """Forget the past; d̂ = 0."""
+
+    @abstractmethod
+    def update(self, v: np.ndarray, terms: DynamicsTerms, tau_prev: np.ndarray | None
+               ) -> np.ndarray:
+        """Take the sample at step k and return d̂_k (nv,) in [N·m].
+
+        Args:
+            v: Measured velocity q̇_k (nv,).
+            terms: Dynamics at (q_k, q̇_k).
+            tau_prev: Torque τ_{k−1} applied over the last period, ``None`` at k = 0.
+        """

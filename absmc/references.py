@@ -1,0 +1,80 @@
+"""Reference trajectories: q_d(t) with its derivatives q̇_d(t), q̈_d(t)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+import numpy as np
+
+from absmc.errors import NonFiniteError, ShapeError
+
+
+class Reference(ABC):
+    """A reference trajectory; ``ref(t)`` gives (q_d (nq,), q̇_d (nv,), q̈_d (nv,))."""
+
+    @abstractmethod
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference sample at time t in [s]."""
+
+
+class SinusoidReference(Reference):
+    """Per-joint sinusoids about a centre configuration.
+
+    .. math::  q_d(t) = q_c ⊕ A \\sin(ω t + φ),\\quad
+               \\dot q_d = A ω \\cos(ω t + φ),\\quad \\ddot q_d = −A ω^2 \\sin(ω t + φ)
+
+    Args:
+        amplitude: A (nv,) or scalar in [rad] or [m].
+        omega: ω, scalar or (nv,), in [rad/s].
+        center: q_c (nq,); zeros when ``None`` (then nq = nv = len(amplitude)).
+        phase: φ, scalar or (nv,), in [rad].
+        robot: Needed when nq ≠ nv: q_c ⊕ · is then ``pin.integrate``.
+    """
+
+    def __init__(self, amplitude, omega, center=None, phase=0.0, robot=None):
+        self.amplitude = np.atleast_1d(np.asarray(amplitude, dtype=float))
+        n = self.amplitude.size if robot is None else robot.nv
+        self.amplitude = np.broadcast_to(self.amplitude, (n,)).copy()
+        self.omega = np.broadcast_to(np.asarray(omega, dtype=float), (n,)).copy()
+        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), (n,)).copy()
+        if center is None:
+            center = np.zeros(n if robot is None else robot.nq)
+        self.center = np.asarray(center, dtype=float)
+        self.robot = robot
+        for name in ("amplitude", "omega", "phase", "center"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise NonFiniteError(f"reference {name} must be finite")
+        if robot is None and self.center.shape != (n,):
+            raise ShapeError(f"center.shape={self.center.shape} but amplitude has {n} entries")
+
+    @property
+    def velocity_amplitude(self) -> np.ndarray:
+        """A ω (nv,) in [rad/s]."""
+        return np.abs(self.amplitude * self.omega)
+
+    def __call__(self, t: float):
+        """The reference sample at time t in [s]."""
+        arg = self.omega * t + self.phase
+        offset = self.amplitude * np.sin(arg)
+        q_d = self.center + offset if self.robot is None else self.robot.integrate(
+            self.center, offset)
+        return q_d, self.amplitude * self.omega * np.cos(arg), -self.amplitude * self.omega**2 * (
+            np.sin(arg))
+
+
+class FunctionReference(Reference):
+    """A user-given q_d(t) with its derivatives, each a callable of t in [s]."""
+
+    def __init__(self, q_d: Callable[[float], np.ndarray], v_d: Callable[[float], np.ndarray],
+                 a_d: Callable[[float], np.ndarray]):
+        self._f = (q_d, v_d, a_d)
+
+    def __call__(self, t: float):
+        """The reference sample at time t in [s]."""
+        return tuple(np.asarray(f(t), dtype=float) for f in self._f)
+
+
+def paper_reference() -> SinusoidReference:
+    """q_d1 = q_d2 = 0.2 sin(0.35 π t) [rad] (paper §4, SPEC §5)."""
+    return SinusoidReference(amplitude=[0.2, 0.2], omega=0.35 * np.pi)

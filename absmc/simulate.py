@@ -1,0 +1,242 @@
+"""Closed-loop simulation: controller at its period with zero-order hold, plant by RK4.
+
+The plant integrates M q̈ + C q̇ + G = τ + d with Pinocchio's ABA by classical RK4 in the
+tangent space (q advanced with ``pin.integrate``, so joints with nq ≠ nv are handled),
+``substeps`` RK4 steps per control period, τ held constant over the period and d
+evaluated at every stage.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from absmc.controllers.base import Controller
+from absmc.disturbances import Disturbance
+from absmc.errors import ConfigurationError, DivergenceError, ShapeError
+from absmc.references import Reference
+from absmc.robot import Robot
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of one closed-loop run, sampled at the control period.
+
+    Arrays have one row per sample k = 0..N (t_k = k h).
+
+    Attributes:
+        controller: The controller's short name.
+        robot: The robot's name.
+        joint_names: Names of the velocity coordinates (nv,).
+        dt: Control period h in [s].
+        t: Sample times (N+1,) in [s].
+        q: Configurations (N+1, nq).
+        v: Velocities q̇ (N+1, nv).
+        q_ref, v_ref, a_ref: Reference q_d (N+1, nq), q̇_d, q̈_d (N+1, nv).
+        z1: Position error q ⊖ q_d (N+1, nv).
+        tau: Commanded torque (N+1, nv) in [N·m].
+        tau_applied: Torque the plant received after saturation (N+1, nv).
+        d: True disturbance at the samples (N+1, nv) in [N·m].
+        d_hat: Observer estimate d̂ (N+1, nv), NaN without an observer.
+        D_hat: Adaptive estimate D̂ (N+1, nv), NaN without adaptation.
+        torque_limit_violations: Samples at which some |τ_i| exceeded its limit.
+        info: Free-form run facts (observer condition, options).
+    """
+
+    controller: str
+    robot: str
+    joint_names: tuple[str, ...]
+    dt: float
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    a_ref: np.ndarray
+    z1: np.ndarray
+    tau: np.ndarray
+    tau_applied: np.ndarray
+    d: np.ndarray
+    d_hat: np.ndarray
+    D_hat: np.ndarray
+    torque_limit_violations: int = 0
+    info: dict = field(default_factory=dict)
+
+    ARRAYS = ("t", "q", "v", "q_ref", "v_ref", "a_ref", "z1", "tau", "tau_applied", "d",
+              "d_hat", "D_hat")
+
+    @property
+    def dz1(self) -> np.ndarray:
+        """Velocity error q̇ − q̇_d (N+1, nv)."""
+        return self.v - self.v_ref
+
+    @property
+    def duration(self) -> float:
+        """Run length in [s]."""
+        return float(self.t[-1] - self.t[0])
+
+    def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """The named arrays, keys prefixed (for ``np.savez``)."""
+        return {prefix + name: getattr(self, name) for name in self.ARRAYS}
+
+
+def _rk4_step(plant: Robot, q, v, tau, t, h, disturbance):
+    def accel(tq, qq, vv):
+        d = disturbance(tq, qq, vv) if disturbance is not None else 0.0
+        return plant.forward_dynamics(qq, vv, tau + d)
+
+    a1 = accel(t, q, v)
+    q2, v2 = plant.integrate(q, 0.5 * h * v), v + 0.5 * h * a1
+    a2 = accel(t + 0.5 * h, q2, v2)
+    q3, v3 = plant.integrate(q, 0.5 * h * v2), v + 0.5 * h * a2
+    a3 = accel(t + 0.5 * h, q3, v3)
+    q4, v4 = plant.integrate(q, h * v3), v + h * a3
+    a4 = accel(t + h, q4, v4)
+    q_next = plant.integrate(q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+    v_next = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return q_next, v_next
+
+
+def simulate(
+    controller: Controller,
+    reference: Reference,
+    *,
+    duration: float = 10.0,
+    disturbance: Disturbance | None = None,
+    q0=None,
+    v0=None,
+    plant: Robot | None = None,
+    substeps: int = 4,
+    torque_limit: bool | np.ndarray = False,
+    velocity_bound: float = 1e3,
+    progress: Callable[[float], None] | None = None,
+) -> SimulationResult:
+    """Run ``controller`` in closed loop on ``plant`` tracking ``reference``.
+
+    Args:
+        controller: A controller; it is reset here with (q0, v0). Its ``dt`` is the
+            control period h.
+        reference: The reference q_d(t).
+        duration: Run length in [s]; N = round(duration / h) periods.
+        disturbance: d(t, q, q̇) acting on the plant, or ``None``.
+        q0: Initial configuration (nq,); q_d(0) by default.
+        v0: Initial velocity (nv,); zero by default.
+        plant: The simulated robot; a copy of the controller's model by default (no
+            model mismatch). Must have the controller robot's nq and nv.
+        substeps: RK4 steps per control period.
+        torque_limit: ``True`` saturates τ at the plant's effort limits, an (nv,) array
+            at those limits [N·m], ``False`` not at all.
+        velocity_bound: |q̇_i| above this [rad/s] counts as divergence.
+        progress: Called with the fraction done, about every 1 %.
+
+    Returns:
+        The time series of the run.
+
+    Raises:
+        ConfigurationError: Inconsistent duration, period or substeps.
+        DivergenceError: A state became non-finite or left the bound; names time and joint.
+    """
+    h = controller.dt
+    if not (np.isfinite(duration) and duration > 0):
+        raise ConfigurationError(f"duration = {duration!r} must be a finite number > 0 [s]")
+    if h > duration:
+        raise ConfigurationError(f"control period dt = {h} s is longer than the run ({duration} s)")
+    if int(substeps) < 1:
+        raise ConfigurationError(f"substeps = {substeps!r} must be ≥ 1")
+    model = controller.robot
+    plant = model.copy() if plant is None else plant
+    if (plant.nq, plant.nv) != (model.nq, model.nv):
+        raise ShapeError(f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model "
+                         f"has nq={model.nq}, nv={model.nv}")
+    limit = _torque_limit(plant, torque_limit)
+
+    n_steps = int(round(duration / h))
+    q_d, v_d, a_d = reference(0.0)
+    q = model.check_q(q_d if q0 is None else q0, "q0").copy()
+    v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
+    controller.reset(q, v)
+
+    rows = n_steps + 1
+    rec = {name: np.empty((rows, n)) for name, n in (
+        ("q", model.nq), ("v", model.nv), ("q_ref", model.nq), ("v_ref", model.nv),
+        ("a_ref", model.nv), ("z1", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
+        ("d", model.nv), ("d_hat", model.nv), ("D_hat", model.nv))}
+    t_rec = h * np.arange(rows)
+    violations = 0
+    hs = h / int(substeps)
+    report_every = max(1, rows // 100)
+    for k in range(rows):
+        t = t_rec[k]
+        q_d, v_d, a_d = reference(t)
+        tau = controller(q, v, q_d, v_d, a_d)
+        if not np.all(np.isfinite(tau)):
+            j = int(np.flatnonzero(~np.isfinite(tau))[0])
+            raise DivergenceError(t, model.dof_joint_names[j], "controller torque is not finite")
+        tau_applied = tau
+        if limit is not None:
+            over = np.abs(tau) > limit
+            if over.any():
+                violations += 1
+                tau_applied = np.clip(tau, -limit, limit)
+        rec["q"][k], rec["v"][k] = q, v
+        rec["q_ref"][k], rec["v_ref"][k], rec["a_ref"][k] = q_d, v_d, a_d
+        rec["z1"][k] = model.difference(q_d, q)
+        rec["tau"][k], rec["tau_applied"][k] = tau, tau_applied
+        rec["d"][k] = disturbance(t, q, v) if disturbance is not None else 0.0
+        d_hat, D_hat = controller.d_hat, controller.D_hat
+        rec["d_hat"][k] = np.nan if d_hat is None else d_hat
+        rec["D_hat"][k] = np.nan if D_hat is None else D_hat
+        if k == n_steps:
+            break
+        for i in range(int(substeps)):
+            q, v = _rk4_step(plant, q, v, tau_applied, t + i * hs, hs, disturbance)
+        _check_state(plant, q, v, t + h, velocity_bound)
+        if progress is not None and k % report_every == 0:
+            progress(k / n_steps)
+    if progress is not None:
+        progress(1.0)
+    info = {}
+    observer = getattr(controller, "observer", None)
+    if observer is not None and hasattr(observer, "check_condition"):
+        info["observer_condition_held"] = observer.check_condition()
+        info["mdot_norm_sup"] = observer.mdot_norm_sup
+    return SimulationResult(
+        controller=controller.name or type(controller).__name__,
+        robot=model.name,
+        joint_names=model.dof_joint_names,
+        dt=h,
+        t=t_rec,
+        torque_limit_violations=violations,
+        info=info,
+        **rec,
+    )
+
+
+def _torque_limit(plant: Robot, torque_limit) -> np.ndarray | None:
+    if torque_limit is False or torque_limit is None:
+        return None
+    if torque_limit is True:
+        lim = plant.effort_limit
+    else:
+        lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (plant.nv,)).copy()
+        if np.any(~(lim > 0)):
+            raise ConfigurationError(f"torque limits must be > 0, got {lim}")
+    return None if np.all(np.isinf(lim)) else lim
+
+
+def _check_state(plant: Robot, q, v, t, velocity_bound):
+    if not np.all(np.isfinite(q)):
+        i = int(np.flatnonzero(~np.isfinite(q))[0])
+        # map a configuration index to its joint
+        for j in range(1, plant.model.njoints):
+            jm = plant.model.joints[j]
+            if jm.idx_q <= i < jm.idx_q + jm.nq:
+                raise DivergenceError(t, plant.model.names[j], "position is not finite")
+    bad = ~np.isfinite(v) | (np.abs(v) > velocity_bound)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        what = ("velocity is not finite" if not np.isfinite(v[i])
+                else f"|velocity| = {abs(v[i]):.3g} exceeds the bound {velocity_bound:g}")
+        raise DivergenceError(t, plant.dof_joint_names[i], what)

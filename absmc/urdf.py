@@ -1,0 +1,135 @@
+"""URDF-level reading and validation with yourdfpy, before Pinocchio sees a file.
+
+Pinocchio's URDF parser reports a bad file with a C++ exception, or not at all; reading
+the file with yourdfpy first lets absmc refuse it with a :class:`RobotModelError` that
+names the problem.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from absmc.errors import RobotModelError
+
+MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One joint as the URDF declares it.
+
+    Attributes:
+        name: Joint name.
+        type: URDF joint type (``revolute``, ``continuous``, ``prismatic``, ``fixed``, ...).
+        lower: Lower position limit in [rad] or [m]; ``-inf`` when absent.
+        upper: Upper position limit in [rad] or [m]; ``inf`` when absent.
+        velocity: Velocity limit in [rad/s] or [m/s]; ``None`` when absent.
+        effort: Effort limit in [N·m] or [N]; ``None`` when absent.
+        mimic: Name of the joint this one mimics, or ``None``.
+    """
+
+    name: str
+    type: str
+    lower: float
+    upper: float
+    velocity: float | None
+    effort: float | None
+    mimic: str | None
+
+    @property
+    def movable(self) -> bool:
+        """Whether the joint has a degree of freedom of its own (not fixed, not mimic)."""
+        return self.type in MOVABLE_TYPES and self.mimic is None
+
+
+@dataclass(frozen=True)
+class UrdfInfo:
+    """What absmc needs from a URDF file besides Pinocchio's model."""
+
+    path: Path
+    robot_name: str
+    joints: tuple[UrdfJoint, ...]
+
+    @property
+    def movable_joints(self) -> tuple[UrdfJoint, ...]:
+        """Joints with a degree of freedom of their own, in file order."""
+        return tuple(j for j in self.joints if j.movable)
+
+    def joint(self, name: str) -> UrdfJoint:
+        """The joint called ``name``."""
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(name)
+
+
+def _float_or(value, default):
+    if value is None:
+        return default
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return default
+
+
+def read_urdf(path: str | Path) -> UrdfInfo:
+    """Read and check a URDF file.
+
+    Args:
+        path: Path to a ``.urdf`` file.
+
+    Returns:
+        The file's joints with their limits and mimic information.
+
+    Raises:
+        RobotModelError: The file is missing, unreadable, not a well-formed URDF, or has
+            no movable joint.
+    """
+    import yourdfpy  # deferred: it pulls in trimesh, which costs ~0.3 s to import
+
+    path = Path(path)
+    if not path.exists():
+        raise RobotModelError(f"URDF file not found: {path}")
+    if not path.is_file():
+        raise RobotModelError(f"URDF path is not a file: {path}")
+    try:
+        with path.open("rb") as f:
+            f.read(1)
+    except OSError as exc:
+        raise RobotModelError(f"cannot read URDF file {path}: {exc.strerror}") from None
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # yourdfpy raises lxml, ValueError, KeyError, ... on bad files
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise RobotModelError(f"malformed URDF {path}: {msg}") from None
+    robot = urdf.robot
+    if robot is None or not robot.links:
+        raise RobotModelError(f"malformed URDF {path}: no <robot> with links")
+    joints = []
+    for j in robot.joints:
+        limit = j.limit
+        joints.append(
+            UrdfJoint(
+                name=j.name,
+                type=j.type,
+                lower=_float_or(getattr(limit, "lower", None), -math.inf),
+                upper=_float_or(getattr(limit, "upper", None), math.inf),
+                velocity=_float_or(getattr(limit, "velocity", None), None),
+                effort=_float_or(getattr(limit, "effort", None), None),
+                mimic=j.mimic.joint if j.mimic is not None else None,
+            )
+        )
+    info = UrdfInfo(path=path, robot_name=robot.name or path.stem, joints=tuple(joints))
+    if not info.movable_joints:
+        raise RobotModelError(
+            f"URDF {path} has no movable joint (revolute, continuous or prismatic): "
+            "nothing to control"
+        )
+    return info
