@@ -115,6 +115,7 @@ class SmoothRandomDisturbance(Disturbance):
                  omega: tuple[float, float] = (0.5, 5.0)):
         if nv < 1 or n_terms < 1:
             raise ConfigurationError(f"need nv ≥ 1 and n_terms ≥ 1, got {nv}, {n_terms}")
+        amplitude, omega = _finite("amplitude", amplitude), _finite("omega", omega)
         rng = np.random.default_rng(seed)
         self.seed = seed
         self.amplitudes = rng.uniform(*amplitude, size=(n_terms, nv))

@@ -27,7 +27,8 @@ class SinusoidReference(Reference):
     Args:
         amplitude: A (nv,) or scalar in [rad] or [m].
         omega: ω, scalar or (nv,), in [rad/s].
-        center: q_c (nq,); zeros when ``None`` (then nq = nv = len(amplitude)).
+        center: q_c (nq,); when ``None``, zeros (then nq = nv = len(amplitude)), or the
+            robot's neutral configuration when ``robot`` is given.
         phase: φ, scalar or (nv,), in [rad].
         robot: Needed when nq ≠ nv: q_c ⊕ · is then ``pin.integrate``.
     """
@@ -35,18 +36,23 @@ class SinusoidReference(Reference):
     def __init__(self, amplitude, omega, center=None, phase=0.0, robot=None):
         self.amplitude = np.atleast_1d(np.asarray(amplitude, dtype=float))
         n = self.amplitude.size if robot is None else robot.nv
-        self.amplitude = np.broadcast_to(self.amplitude, (n,)).copy()
-        self.omega = np.broadcast_to(np.asarray(omega, dtype=float), (n,)).copy()
-        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), (n,)).copy()
+        try:
+            self.amplitude = np.broadcast_to(self.amplitude, (n,)).copy()
+            self.omega = np.broadcast_to(np.asarray(omega, dtype=float), (n,)).copy()
+            self.phase = np.broadcast_to(np.asarray(phase, dtype=float), (n,)).copy()
+        except ValueError:
+            raise ShapeError(f"amplitude, omega and phase must be scalars or have nv={n} "
+                             "entries") from None
         if center is None:
-            center = np.zeros(n if robot is None else robot.nq)
+            center = np.zeros(n) if robot is None else robot.neutral()
         self.center = np.asarray(center, dtype=float)
         self.robot = robot
         for name in ("amplitude", "omega", "phase", "center"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise NonFiniteError(f"reference {name} must be finite")
-        if robot is None and self.center.shape != (n,):
-            raise ShapeError(f"center.shape={self.center.shape} but amplitude has {n} entries")
+        nq = n if robot is None else robot.nq
+        if self.center.shape != (nq,):
+            raise ShapeError(f"center.shape={self.center.shape} but the reference has nq={nq}")
 
     @property
     def velocity_amplitude(self) -> np.ndarray:

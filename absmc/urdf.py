@@ -8,6 +8,7 @@ names the problem.
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,6 +100,10 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             f.read(1)
     except OSError as exc:
         raise RobotModelError(f"cannot read URDF file {path}: {exc.strerror}") from None
+    try:  # strict XML first: yourdfpy silently recovers from broken XML
+        ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        raise RobotModelError(f"malformed URDF {path}: not well-formed XML ({exc})") from None
     try:
         urdf = yourdfpy.URDF.load(
             str(path),

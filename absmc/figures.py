@@ -1,0 +1,124 @@
+"""Figures of a comparison run.
+
+The paper's Fig. 2 (tracking), Fig. 3 (torques) and Fig. 4 (disturbance and its
+estimate), plus the tracking errors on a log scale.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from absmc.simulate import SimulationResult
+
+#: Line colour per controller, so every figure uses the same one.
+COLOURS = {"smc": "tab:orange", "absmc": "tab:green", "ndo_absmc": "tab:blue",
+           "ndo_absmc_gmo": "tab:purple"}
+LABELS = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
+          "ndo_absmc": "NDO + adaptive backstepping SMC"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
+    """Fig. 2: joint angles and velocities against the reference, every method."""
+    plt = _pyplot()
+    first = next(iter(results.values()))
+    nv = first.v.shape[1]
+    fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 6.5), sharex=True, squeeze=False)
+    for j in range(nv):
+        ax_q, ax_v = axes[0, j], axes[1, j]
+        ax_q.plot(first.t, first.q_ref[:, j], "k--", lw=1.2, label="reference")
+        ax_v.plot(first.t, first.v_ref[:, j], "k--", lw=1.2, label="reference")
+        for name, res in results.items():
+            ax_q.plot(res.t, res.q[:, j], color=COLOURS.get(name), lw=1, label=_label(name))
+            ax_v.plot(res.t, res.v[:, j], color=COLOURS.get(name), lw=0.8, label=_label(name))
+        ax_q.set_ylabel(f"q{j + 1} [rad]")
+        ax_v.set_ylabel(f"dq{j + 1}/dt [rad/s]")
+        ax_v.set_xlabel("t [s]")
+        ax_q.set_title(f"joint {j + 1} ({first.joint_names[j]})")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle("Tracking of the reference (cf. paper Fig. 2)")
+    return _save(fig, path)
+
+
+def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, path: Path
+                 ) -> Path:
+    """|z1| on a log scale with the 2 % settling band: where settling times come from."""
+    plt = _pyplot()
+    first = next(iter(results.values()))
+    nv = first.v.shape[1]
+    fig, axes = plt.subplots(1, nv, figsize=(5 * nv, 3.5), squeeze=False)
+    for j in range(nv):
+        ax = axes[0, j]
+        for name, res in results.items():
+            ax.semilogy(res.t, np.abs(res.z1[:, j]) + 1e-12, color=COLOURS.get(name), lw=0.8,
+                        label=_label(name))
+        ax.axhline(tolerances[j], color="k", ls=":", lw=1, label="2 % settling band")
+        ax.set_ylim(1e-7, 1)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"|z1| joint {j + 1} [rad]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Position error")
+    return _save(fig, path)
+
+
+def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
+    """Fig. 3: control torques, one row per method (each with its own scale)."""
+    plt = _pyplot()
+    names = list(results)
+    nv = results[names[0]].v.shape[1]
+    fig, axes = plt.subplots(len(names), nv, figsize=(5 * nv, 2.4 * len(names)), sharex=True,
+                             squeeze=False)
+    for i, name in enumerate(names):
+        res = results[name]
+        for j in range(nv):
+            ax = axes[i, j]
+            ax.plot(res.t, res.tau[:, j], color=COLOURS.get(name), lw=0.5)
+            ax.set_ylabel(f"τ{j + 1} [N·m]")
+            ax.set_title(f"{_label(name)}, joint {j + 1}", fontsize=9)
+    for j in range(nv):
+        axes[-1, j].set_xlabel("t [s]")
+    fig.suptitle("Control torques (cf. paper Fig. 3)")
+    return _save(fig, path)
+
+
+def observer_figure(result: SimulationResult, path: Path) -> Path:
+    """Fig. 4: the true disturbance d and the observer's estimate d̂, per joint."""
+    plt = _pyplot()
+    nv = result.v.shape[1]
+    fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 5.5), sharex=True, squeeze=False)
+    for j in range(nv):
+        ax, ax_e = axes[0, j], axes[1, j]
+        ax.plot(result.t, result.d[:, j], "k", lw=1.2, label="true d")
+        ax.plot(result.t, result.d_hat[:, j], color=COLOURS.get(result.controller, "tab:blue"),
+                lw=1, ls="--", label="estimate d̂")
+        ax.set_ylabel(f"d{j + 1} [N·m]")
+        ax.set_title(f"joint {j + 1}")
+        ax_e.plot(result.t, result.d[:, j] - result.d_hat[:, j], color="tab:red", lw=0.8)
+        ax_e.set_ylabel(f"d{j + 1} − d̂{j + 1} [N·m]")
+        ax_e.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Disturbance and its estimate, {result.controller} (cf. paper Fig. 4)")
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path
