@@ -68,12 +68,14 @@ def _positive_float(text: str) -> float:
 
 
 def _cmd_paper(args) -> int:
+    from absmc.output import prepare_out_dir
     from absmc.paper import PaperScenario, comparison_table, run_paper, write_paper_outputs
 
     out = args.out or DEFAULT_OUT / "paper"
     if args.dt > args.duration:
         raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
     scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed)
+    prepare_out_dir(out)  # fail before the runs, not after
     print(f"absmc paper: 3 controllers on the paper's 2-link arm, {scenario.duration:g} s at "
           f"{1 / scenario.dt:g} Hz, seed {scenario.seed}", file=sys.stderr)
     t0 = time.perf_counter()

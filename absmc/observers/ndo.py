@@ -44,7 +44,7 @@ import warnings
 
 import numpy as np
 
-from absmc.errors import GainsError
+from absmc.errors import ConfigurationError, GainsError
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms
 
@@ -87,7 +87,7 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         if not (np.isfinite(eps) and eps > 0):
             raise GainsError(f"observer gain eps = {eps!r} must be a finite number > 0")
         if not (np.isfinite(dt) and dt > 0):
-            raise GainsError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
+            raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
         self.eps = float(eps)
         self.dt = float(dt)
         self.mdot_check_every = int(mdot_check_every)
