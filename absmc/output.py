@@ -16,6 +16,9 @@ import numpy as np
 
 from absmc.errors import OutputError
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 def prepare_out_dir(path: str | Path) -> Path:
     """Create the output folder if needed and check it can be written.
@@ -46,6 +49,7 @@ def write_atomically(path: Path, write: Callable[[Path], None]) -> Path:
     tmp_path = Path(tmp)
     try:
         write(tmp_path)
+        os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode
         os.replace(tmp_path, path)
     except OSError as exc:
         tmp_path.unlink(missing_ok=True)
