@@ -28,6 +28,8 @@ class Disturbance(ABC):
         """D at time t [s] and state (q, q̇): an array shaped like v."""
 
     def __add__(self, other: Disturbance) -> Disturbance:
+        if not isinstance(other, Disturbance):
+            return NotImplemented
         return SumOfDisturbances(self, other)
 
 

@@ -125,6 +125,9 @@ class Gains:
 
 
 def _is_numeric(value) -> bool:
+    items = np.ravel(np.asarray(value, dtype=object))
+    if any(isinstance(x, (str, bytes, bool, np.bool_)) for x in items):
+        return False
     try:
         np.asarray(value, dtype=float)
     except (TypeError, ValueError):

@@ -178,7 +178,7 @@ def simulate(
         if limit is not None:
             over = np.abs(tau) > limit
             if over.any():
-                violations += 1
+                violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
         rec["q"][k], rec["v"][k] = q, v
         rec["q_ref"][k], rec["v_ref"][k], rec["a_ref"][k] = q_d, v_d, a_d
@@ -215,9 +215,9 @@ def simulate(
 
 
 def _torque_limit(plant: Robot, torque_limit) -> np.ndarray | None:
-    if torque_limit is False or torque_limit is None:
+    if torque_limit is None or isinstance(torque_limit, (bool, np.bool_)) and not torque_limit:
         return None
-    if torque_limit is True:
+    if torque_limit is True or isinstance(torque_limit, np.bool_) and torque_limit:
         lim = plant.effort_limit
     else:
         lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (plant.nv,)).copy()
