@@ -1,6 +1,7 @@
 """The ``absmc`` command line.
 
-``absmc paper`` reproduces the paper's comparison. Any absmc error ends the command with
+``absmc paper`` reproduces the paper's comparison; ``absmc track ROBOT`` runs any URDF
+arm; ``absmc info ROBOT`` describes one. Any absmc error ends the command with
 a one-line message on stderr and exit status 2, never a traceback.
 """
 
@@ -67,6 +68,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number ≥ 0")
+    return value
+
+
 def _cmd_paper(args) -> int:
     from absmc.output import prepare_out_dir
     from absmc.paper import PaperScenario, comparison_table, run_paper, write_paper_outputs
@@ -82,9 +93,12 @@ def _cmd_paper(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         results = run_paper(scenario, progress=Progress())
-    for w in caught:
-        print(f"absmc: warning: {w.message}", file=sys.stderr)
+    _print_warnings(caught)
     paths = write_paper_outputs(out, scenario, results)
+    from absmc.robot import Robot
+
+    shown = _replay(args, Robot.paper(), results, Path(out))
+    paths["replay.html"] = shown.html_path
     from absmc.metrics import compute_metrics
 
     metrics = {name: compute_metrics(res) for name, res in results.items()}
@@ -94,7 +108,121 @@ def _cmd_paper(args) -> int:
     print()
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s; see {Path(out) / 'comparison.md'}", flush=True)
+    _serve(shown)
     return 0
+
+
+def _print_warnings(caught) -> None:
+    seen = set()
+    for w in caught:
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"absmc: warning: {text}", file=sys.stderr)
+
+
+def _replay(args, robot, results, out: Path):
+    """Write DIR/replay.html (always) and, with --viz, start the live viewer."""
+    from absmc import viz
+
+    return viz.replay(robot, list(results.values()), html_path=out / "replay.html",
+                      live=args.viz, open_browser=args.open,
+                      title=f"absmc {args.command} {robot.name}")
+
+
+def _serve(shown) -> None:
+    """With a live viewer: print its URL and serve until Ctrl-C."""
+    try:
+        if shown.url:
+            print(f"live Meshcat viewer at {shown.url} (Ctrl-C to stop)", flush=True)
+            shown.wait()
+    finally:
+        shown.close()
+
+
+def _viz_arguments(p) -> None:
+    p.add_argument("--viz", action="store_true",
+                   help="also replay the run live in Meshcat (server on 127.0.0.1)")
+    p.add_argument("--open", action="store_true", help="open the replay in a browser")
+
+
+def _load(args):
+    from absmc.robot import load_robot
+
+    joints = "default"
+    if args.joints:
+        joints = "all" if args.joints == "all" else [j.strip() for j in args.joints.split(",")]
+    return load_robot(args.robot, joints=joints, mount_fixed=args.mount_fixed)
+
+
+def _cmd_track(args) -> int:
+    from absmc.gains import Gains
+    from absmc.output import prepare_out_dir
+    from absmc.track import (
+        TrackScenario,
+        observer_gain_summary,
+        run_track,
+        summary_table,
+        track_metrics,
+        write_track_outputs,
+    )
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = _load(args)
+        controllers = (("ndo_absmc", "absmc") if args.controller is None
+                       else tuple(c.strip() for c in args.controller.split(",")))
+        gains = Gains.for_robot(robot)
+        if args.gains:
+            gains = Gains.parse(args.gains, gains)
+        scenario = TrackScenario(duration=args.duration, dt=args.dt, payload_kg=args.payload,
+                                 seed=args.seed, controllers=controllers, gains=gains,
+                                 torque_limit=not args.no_torque_limit)
+        out = args.out or DEFAULT_OUT / f"track-{robot.name}"
+        prepare_out_dir(out)
+        print(f"absmc track {robot.name}: {robot.nv} controlled joints "
+              f"({len(robot.locked_joints)} locked), {', '.join(controllers)}, "
+              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz"
+              + (f", payload {scenario.payload_kg:g} kg in the plant" if scenario.payload_kg
+                 else ""), file=sys.stderr)
+        t0 = time.perf_counter()
+        setup, gains, results = run_track(robot, scenario, progress=Progress())
+    _print_warnings(caught)
+    paths = write_track_outputs(out, robot, scenario, setup, gains, results)
+    shown = _replay(args, robot, results, Path(out))
+    paths["replay.html"] = shown.html_path
+    metrics = track_metrics(setup, results)
+    sys.stderr.flush()
+    print()
+    print(summary_table(robot, metrics, results))
+    note = observer_gain_summary(metrics)
+    if note:
+        print(note)
+    print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
+          f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    _serve(shown)
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from absmc.info import robot_info
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = _load(args)
+        text = robot_info(robot)
+    _print_warnings(caught)
+    print(text)
+    return 0
+
+
+def _robot_arguments(p) -> None:
+    p.add_argument("robot", help="example-robot-data name (ur5, panda, ...) or a .urdf path")
+    p.add_argument("--joints", default=None,
+                   help="joints to control: 'all', or names separated by commas "
+                        "(default: all but gripper fingers, wheels and mimic joints)")
+    p.add_argument("--mount-fixed", action="store_true",
+                   help="fix a floating-base robot's base to the world")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -111,7 +239,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
     p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
+    _viz_arguments(p)
     p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("track", help="track sinusoids on any URDF arm",
+                       description="Track per-joint sinusoids about a home pose inside the "
+                       "limits under the paper's disturbance pattern, with torque saturation; "
+                       "compare ndo_absmc with absmc by default.")
+    _robot_arguments(p)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/track-ROBOT)")
+    p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
+    p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
+    p.add_argument("--payload", type=_non_negative_float, default=0.0,
+                   help="point mass at the tool in the plant only [kg]")
+    p.add_argument("--controller", default=None,
+                   help="controller(s), comma-separated: smc, absmc, ndo_absmc "
+                        "(default: ndo_absmc,absmc)")
+    p.add_argument("--gains", default=None,
+                   help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
+    p.add_argument("--no-torque-limit", action="store_true",
+                   help="do not saturate at the URDF effort limits")
+    _viz_arguments(p)
+    p.set_defaults(func=_cmd_track)
+
+    p = sub.add_parser("info", help="joints, limits, masses and default gains of a robot")
+    _robot_arguments(p)
+    p.set_defaults(func=_cmd_info)
     return parser
 
 

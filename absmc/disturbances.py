@@ -43,8 +43,10 @@ class SumOfDisturbances(Disturbance):
 
     def __call__(self, t, q, v):
         """Sum of the terms."""
-        out = np.zeros_like(v, dtype=float)
-        for term in self.terms:
+        if not self.terms:
+            return np.zeros(np.shape(v))
+        out = self.terms[0](t, q, v)
+        for term in self.terms[1:]:
             out = out + term(t, q, v)
         return out
 
@@ -70,8 +72,8 @@ class SinusoidDisturbance(Disturbance):
 
     def __call__(self, t, q, v):
         """A sin(ω t + φ)."""
-        return np.broadcast_to(self.amplitude * np.sin(self.omega * t + self.phase),
-                               np.shape(v)).astype(float)
+        value = self.amplitude * np.sin(self.omega * t + self.phase)
+        return value if value.shape == np.shape(v) else np.broadcast_to(value, np.shape(v)).copy()
 
 
 class ConstantDisturbance(Disturbance):
@@ -110,17 +112,18 @@ class SmoothRandomDisturbance(Disturbance):
         n_terms: Number of sinusoids per joint.
         amplitude: (a_lo, a_hi) in [N·m].
         omega: (ω_lo, ω_hi) in [rad/s].
+        scale: Per-joint factor (nv,) or scalar on the drawn amplitudes.
     """
 
     def __init__(self, nv: int, seed: int = 0, n_terms: int = 5,
                  amplitude: tuple[float, float] = (0.0, 0.2),
-                 omega: tuple[float, float] = (0.5, 5.0)):
+                 omega: tuple[float, float] = (0.5, 5.0), scale=1.0):
         if nv < 1 or n_terms < 1:
             raise ConfigurationError(f"need nv ≥ 1 and n_terms ≥ 1, got {nv}, {n_terms}")
         amplitude, omega = _finite("amplitude", amplitude), _finite("omega", omega)
         rng = np.random.default_rng(seed)
         self.seed = seed
-        self.amplitudes = rng.uniform(*amplitude, size=(n_terms, nv))
+        self.amplitudes = rng.uniform(*amplitude, size=(n_terms, nv)) * _finite("scale", scale)
         self.omegas = rng.uniform(*omega, size=(n_terms, nv))
         self.phases = rng.uniform(0.0, 2 * np.pi, size=(n_terms, nv))
 
@@ -129,13 +132,15 @@ class SmoothRandomDisturbance(Disturbance):
         return np.sum(self.amplitudes * np.sin(self.omegas * t + self.phases), axis=0)
 
 
-def paper_disturbance(seed: int = 0, nv: int = 2, scale: float = 1.0) -> Disturbance:
+def paper_disturbance(seed: int = 0, nv: int = 2, scale=1.0) -> Disturbance:
     """SPEC §5: d = −1.5 q̇ + 2 sin(t) + w(t) on each joint, w seeded smooth random.
 
     Args:
         seed: Seed of w.
         nv: Number of joints.
-        scale: Multiplies the torque amplitudes (2 N·m and w's 0.2 N·m) and the friction.
+        scale: Multiplies the torque amplitudes (2 N·m and w's 0.2 N·m) and the friction;
+            scalar or per joint (nv,).
     """
+    scale = np.broadcast_to(_finite("scale", scale), (nv,)).copy()
     return (ViscousFriction(1.5 * scale) + SinusoidDisturbance(2.0 * scale, 1.0)
-            + SmoothRandomDisturbance(nv, seed, amplitude=(0.0, 0.2 * scale)))
+            + SmoothRandomDisturbance(nv, seed, scale=scale))

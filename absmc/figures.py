@@ -19,6 +19,25 @@ LABELS = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
           "ndo_absmc": "NDO + adaptive backstepping SMC"}
 
 
+#: Figures show at most this many joints (the rest are in run.npz).
+MAX_JOINTS_SHOWN = 8
+
+
+def first_joints(results: dict[str, SimulationResult], n: int) -> dict[str, SimulationResult]:
+    """The results restricted to their first n velocity coordinates, for plotting."""
+    import dataclasses
+
+    out = {}
+    for name, r in results.items():
+        if r.v.shape[1] <= n:
+            out[name] = r
+            continue
+        cut = {k: getattr(r, k)[:, :n] for k in ("v", "v_ref", "a_ref", "z1", "tau",
+                                                   "tau_applied", "d", "d_hat", "D_hat")}
+        out[name] = dataclasses.replace(r, joint_names=r.joint_names[:n], **cut)
+    return out
+
+
 def _pyplot():
     import matplotlib
 

@@ -19,6 +19,11 @@ import numpy as np
 
 from absmc.errors import GainsError, ShapeError
 
+#: Adaptive-loop rate of the default-gain rule [rad/s] (:meth:`Gains.for_robot`).
+OMEGA_ETA = 3.0
+#: Observer rate of the default-gain rule [rad/s] (:meth:`Gains.for_robot`).
+OMEGA_OBSERVER = 10.0
+
 _GAIN_DOCS = {
     "c1": "backstepping gain c1 (virtual control α1 = c1 z1) [1/s]",
     "k1": "sliding-surface gain k1 (s = k1 z1 + z2) [1/s]",
@@ -114,6 +119,61 @@ class Gains:
     def to_dict(self) -> dict:
         """Plain dict for JSON output."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def for_robot(cls, robot, q=None, **overrides) -> Gains:
+        """Default gains for any arm, by the rule of SPEC §7 (README: "Default gains").
+
+        The control law multiplies its acceleration command by M, so c1, k1, γ, δ and ρ
+        set closed-loop rates independent of inertia and keep their paper values. The two
+        gains that meet M⁻¹ are scaled with the arm's inertia at ``q`` (home by default):
+
+        - η: the adaptive loop ṡ = … − M⁻¹ D̂, dD̂/dt = η M⁻ᵀ s has the rates
+          √eig(M⁻¹ diag(η) M⁻¹). absmc takes η_i = c M_ii² (each joint in proportion to
+          its inertia) with c set so the fastest of these rates is ω_η = 3 rad/s; per-joint
+          (ω_η M_ii)² alone would let the off-diagonal inertia of a light wrist make one
+          mode hundreds of times faster, which the 1 kHz update cannot follow;
+        - ε = 2 ω_o λmax(M) with ω_o = 10 rad/s, so the NDO's guaranteed rate
+          ε/(2 λmax M) is about 10 rad/s (SPEC §3).
+
+        Args:
+            robot: The controller's model.
+            q: Configuration at which to read M; ``robot.q_home`` by default.
+            **overrides: Gains to set explicitly instead (validated).
+        """
+        M = robot.mass_matrix(robot.q_home if q is None else q)
+        base = cls.paper()
+        h0 = np.diag(M) ** 2
+        Minv = np.linalg.inv(M)
+        fastest = np.linalg.eigvalsh(Minv @ np.diag(h0) @ Minv)[-1]  # rate² per unit c
+        eta = tuple(float(x) for x in h0 * OMEGA_ETA**2 / fastest)
+        eps = float(2.0 * OMEGA_OBSERVER * np.linalg.eigvalsh(M)[-1])
+        values = dict(c1=base.c1, k1=base.k1, gamma=base.gamma, delta=base.delta, eta=eta,
+                      rho=base.rho, eps=eps)
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def parse(cls, text: str, base: Gains) -> Gains:
+        """Gains from ``"c1=4,k1=6,eta=10"`` (a value may be ``a:b:c`` per joint) over ``base``.
+
+        Raises:
+            GainsError: Unknown name or a value that is not a number.
+        """
+        names = {f.name for f in fields(cls)}
+        changes = {}
+        for item in filter(None, (p.strip() for p in text.split(","))):
+            key, sep, value = item.partition("=")
+            key = key.strip()
+            if not sep or key not in names:
+                raise GainsError(f"cannot read gain {item!r}: use name=value with name one of "
+                                 f"{', '.join(sorted(names))}")
+            try:
+                parts = [float(x) for x in value.split(":")]
+            except ValueError:
+                raise GainsError(f"gain {key} = {value!r} is not a number") from None
+            changes[key] = parts[0] if len(parts) == 1 else tuple(parts)
+        return base.replace(**changes)
 
     @classmethod
     def paper(cls) -> Gains:

@@ -7,17 +7,29 @@ and the simulator ask it for M(q), C(q, q̇), G(q), M⁻¹(q) and forward dynami
 from __future__ import annotations
 
 import difflib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from absmc.errors import NonFiniteError, RobotModelError, ShapeError, UnknownRobotError
-from absmc.urdf import UrdfInfo, read_urdf
+from absmc.errors import (
+    ConfigurationError,
+    NonFiniteError,
+    RobotModelError,
+    ShapeError,
+    UnknownRobotError,
+)
+from absmc.joints import default_controlled_joints, lock_joints, mimic_joints
+from absmc.urdf import UrdfInfo, pinocchio_ready_xml, read_urdf
 
 #: Folder of the URDFs absmc ships.
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+
+class MissingMeshWarning(UserWarning):
+    """A URDF's meshes could not be found; only the viewer is affected."""
+
 
 #: Gravity of the paper's simulation in [m/s²] (paper §4: g = 9.8).
 PAPER_GRAVITY = 9.8
@@ -52,6 +64,7 @@ class Robot:
         visual_model: Pinocchio geometry model for viewers, optional.
         q_home: A reference configuration (nq,), e.g. from an SRDF; neutral by default.
         package_dirs: Folders that resolve ``package://`` mesh paths.
+        locked_joints: Joints removed from the model and held rigid, with their positions.
     """
 
     def __init__(
@@ -63,6 +76,7 @@ class Robot:
         visual_model=None,
         q_home: np.ndarray | None = None,
         package_dirs: tuple[str, ...] = (),
+        locked_joints: dict[str, np.ndarray] | None = None,
     ):
         if model.nv == 0:
             raise RobotModelError(f"robot {name!r} has no movable joint: nothing to control")
@@ -72,6 +86,7 @@ class Robot:
         self.urdf = urdf
         self.visual_model = visual_model
         self.package_dirs = tuple(package_dirs)
+        self.locked_joints = dict(locked_joints or {})
         self.q_home = pin.neutral(self.model) if q_home is None else np.array(q_home, float)
         # Names of the joints with degrees of freedom, one per joint (universe excluded).
         self.joint_names: tuple[str, ...] = tuple(
@@ -92,59 +107,113 @@ class Robot:
         *,
         name: str | None = None,
         gravity: float | None = None,
+        joints: str | list[str] = "default",
+        q_home: np.ndarray | None = None,
     ) -> Robot:
         """Build a fixed-base robot from a URDF file, checked by yourdfpy first.
+
+        The URDF's root link is fixed to the world (a URDF has no floating base of its
+        own), so any URDF is controlled mounted fixed.
 
         Args:
             path: Path to the ``.urdf`` file.
             package_dirs: Folders that resolve ``package://`` paths (meshes only).
             name: Robot name; the URDF's by default.
             gravity: Magnitude of gravity along −z in [m/s²]; Pinocchio's 9.81 by default.
+            joints: Joints to control: ``"default"`` (all but gripper fingers and mimic
+                joints, SPEC §7), ``"all"`` (all but mimic joints) or a list of names; the
+                others are locked at ``q_home``.
+            q_home: Home configuration of the full model (locked joints keep their value
+                from it); neutral by default.
 
         Raises:
             RobotModelError: The file is missing, malformed or has no movable joint.
         """
         info = read_urdf(path)
+        xml = pinocchio_ready_xml(info.path)
         try:
-            model = pin.buildModelFromUrdf(str(info.path))
+            model = (pin.buildModelFromUrdf(str(info.path)) if xml is None
+                     else pin.buildModelFromXML(xml))
         except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
             raise RobotModelError(f"Pinocchio cannot build {path}: {exc}") from None
         if gravity is not None:
             model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
         dirs = list(package_dirs or []) + [str(info.path.parent)]
-        visual = _visual_model(model, info.path, dirs)
-        return cls(model, name=name or info.robot_name, urdf=info, visual_model=visual,
-                   package_dirs=tuple(dirs))
+        visual = _visual_model(model, info.path, xml, dirs)
+        if visual is None:
+            warnings.warn(f"meshes of {info.path.name} could not be loaded: the controller "
+                          "runs (meshes matter only for the viewer, which draws simple shapes)",
+                          MissingMeshWarning, stacklevel=2)
+        return cls._assemble(model, visual, info, name or info.robot_name, q_home, dirs, joints)
 
     @classmethod
-    def from_example_robot_data(cls, name: str) -> Robot:
-        """Load an arm that example-robot-data ships, by its name (``"ur5"``, ...).
+    def _assemble(cls, model, visual, info, name, q_home, package_dirs, joints) -> Robot:
+        """Lock the joints not controlled and make the Robot."""
+        q_home = pin.neutral(model) if q_home is None else np.asarray(q_home, dtype=float)
+        if isinstance(joints, str):
+            if joints not in ("default", "all"):
+                raise RobotModelError(f"joints must be 'default', 'all' or a list of joint "
+                                      f"names, got {joints!r}")
+            controlled = default_controlled_joints(model, info)
+            if joints == "all":
+                mimics = mimic_joints(info)
+                controlled = [model.names[i] for i in range(1, model.njoints)
+                              if model.joints[i].nv > 0 and model.names[i] not in mimics]
+        else:
+            controlled = list(joints)
+        reduced, reduced_visual, locked = lock_joints(model, visual, controlled, q_home, info)
+        if locked:
+            keep = [i for i in range(1, model.njoints) if model.names[i] not in locked]
+            q_home = np.concatenate([q_home[model.joints[i].idx_q:
+                                            model.joints[i].idx_q + model.joints[i].nq]
+                                     for i in keep])
+        return cls(reduced, name=name, urdf=info, visual_model=reduced_visual, q_home=q_home,
+                   package_dirs=tuple(package_dirs), locked_joints=locked)
+
+    @classmethod
+    def from_example_robot_data(cls, name: str, *, joints: str | list[str] = "default",
+                                mount_fixed: bool = False) -> Robot:
+        """Load a robot that example-robot-data ships, by its name (``"ur5"``, ...).
+
+        Args:
+            name: The example-robot-data name.
+            joints: Joints to control, as in :meth:`from_urdf`.
+            mount_fixed: For a robot with a floating base: fix its base to the world.
 
         Raises:
             UnknownRobotError: ``name`` is not an example-robot-data robot.
-            RobotModelError: The robot has a floating base.
+            RobotModelError: The robot has a floating base and ``mount_fixed`` is False,
+                or it cannot be built.
         """
         from example_robot_data.robots_loader import ROBOTS
 
         if name not in ROBOTS:
             raise UnknownRobotError(name, suggest_robot_names(name))
         loader_cls = ROBOTS[name]
-        if loader_cls.free_flyer:
+        if loader_cls.free_flyer and not mount_fixed:
             raise RobotModelError(
-                f"{name!r} has a floating base; absmc controls fixed-base arms. "
-                "Pass its URDF path to control it mounted fixed."
+                f"{name!r} has a floating base; absmc controls fixed-base arms. Mount it "
+                "fixed with mount_fixed=True (command line: --mount-fixed)."
             )
-        loader = loader_cls()
+        if not loader_cls.urdf_filename:
+            raise RobotModelError(f"{name!r} comes as an SDF model; absmc reads URDF only")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the loaders' own deprecation chatter
+            try:
+                loader = loader_cls()
+            except Exception as exc:
+                raise RobotModelError(f"example-robot-data cannot load {name!r}: {exc}") from None
         wrapper = loader.robot
         info = read_urdf(loader.df_path)
-        return cls(
-            wrapper.model,
-            name=name,
-            urdf=info,
-            visual_model=wrapper.visual_model,
-            q_home=wrapper.q0,
-            package_dirs=(str(Path(loader.model_path).parent.parent),),
-        )
+        dirs = [str(Path(loader.model_path).parent.parent)]
+        if not loader_cls.free_flyer:
+            return cls._assemble(wrapper.model, wrapper.visual_model, info, name, wrapper.q0,
+                                 dirs, joints)
+        # Mounted fixed: the URDF without the free-flyer root joint; the SRDF's posture
+        # minus the base coordinates.
+        robot = cls.from_urdf(loader.df_path, dirs, name=name, joints="all")
+        q_home = np.asarray(wrapper.q0)[7:] if len(wrapper.q0) == robot.nq + 7 else None
+        return cls._assemble(robot.model, robot.visual_model, info, name, q_home, dirs, joints)
 
     @classmethod
     def paper(cls) -> Robot:
@@ -155,7 +224,35 @@ class Robot:
     def copy(self) -> Robot:
         """An independent robot with the same model (its own Pinocchio data)."""
         return Robot(self.model, name=self.name, urdf=self.urdf, visual_model=self.visual_model,
-                     q_home=self.q_home, package_dirs=self.package_dirs)
+                     q_home=self.q_home, package_dirs=self.package_dirs,
+                     locked_joints=self.locked_joints)
+
+    def with_payload(self, mass: float, frame: str | None = None) -> Robot:
+        """A copy carrying a point mass at a frame (the tool by default).
+
+        Args:
+            mass: Payload in [kg], ≥ 0.
+            frame: Frame name; by default the last frame attached to the last joint.
+
+        Raises:
+            ConfigurationError: Negative or non-finite mass, or an unknown frame.
+        """
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ConfigurationError(f"payload mass = {mass!r} must be a finite number ≥ 0 [kg]")
+        model = self.model.copy()
+        if frame is None:
+            last = model.njoints - 1
+            fid = max(i for i, f in enumerate(model.frames) if f.parentJoint == last)
+        elif model.existFrame(frame):
+            fid = model.getFrameId(frame)
+        else:
+            raise ConfigurationError(f"no frame named {frame!r} in robot {self.name!r}")
+        f = model.frames[fid]
+        point = pin.Inertia(float(mass), f.placement.translation, np.zeros((3, 3)))
+        model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + point
+        return Robot(model, name=f"{self.name}+{mass:g}kg", urdf=self.urdf,
+                     visual_model=self.visual_model, q_home=self.q_home,
+                     package_dirs=self.package_dirs, locked_joints=self.locked_joints)
 
     # ------------------------------------------------------------------ sizes & limits
     @property
@@ -255,10 +352,73 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, joints={list(self.joint_names)})"
 
+    # ------------------------------------------------------------------ fast path (SPEC §8)
+    #: Joint types whose ``pin.integrate`` is q + dv and ``pin.difference`` is q1 − q0,
+    #: bit for bit (one coordinate per degree of freedom, no wrap-around).
+    VECTOR_SPACE_JOINTS = frozenset({
+        "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+        "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned",
+    })
 
-def _visual_model(model: pin.Model, path: Path, package_dirs: list[str]):
+    @property
+    def is_vector_space(self) -> bool:
+        """Whether every joint is in :attr:`VECTOR_SPACE_JOINTS` (then nq = nv).
+
+        On such a model q ⊕ dv = q + dv and q1 ⊖ q0 = q1 − q0 exactly, so the compiled
+        controllers and the simulator skip ``pin.integrate``/``pin.difference``.
+        Continuous joints (nq = 2 per joint), spherical, planar or mimic joints do not.
+        """
+        return all(self.model.joints[i].shortname() in self.VECTOR_SPACE_JOINTS
+                   for i in range(1, self.model.njoints))
+
+    def update_dynamics(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Fill M (CRBA), C (Coriolis matrix) and G in the robot's data at (q, q̇).
+
+        Three Pinocchio passes and no copies: the controllers' step (SPEC §8). Read the
+        results through :meth:`dynamics_views`. No input checks: q, q̇ must already be
+        float vectors of sizes nq, nv (Pinocchio raises TypeError/ValueError otherwise).
+        """
+        self.dynamics_updater()(q, v)
+
+    def dynamics_updater(self):
+        """:meth:`update_dynamics` as a function (q, q̇) → None bound to this model and data.
+
+        For a control loop: it saves the attribute look-ups of a method call.
+        """
+        m, d = self.model, self.data
+        crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+
+        def update(q, v):
+            crba(m, d, q)
+            coriolis(m, d, q, v)
+            gravity(m, d, q)
+        return update
+
+    def dynamics_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Views (M, C, G) into the data :meth:`update_dynamics` fills, overwritten each call.
+
+        M is Pinocchio's CRBA output: only its upper triangle defines M (SPEC §1).
+        """
+        return self.data.M, self.data.C, self.data.g
+
+    def update_forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Fill q̈ = M⁻¹ (τ − C q̇ − G) by ABA in the robot's data; see :meth:`acceleration_view`.
+
+        No input checks and no copy: the simulator's RK4 stages (SPEC §8).
+        """
+        pin.aba(self.model, self.data, q, v, tau)
+
+    def acceleration_view(self) -> np.ndarray:
+        """View of q̈ (nv,) in the data :meth:`update_forward_dynamics` fills."""
+        return self.data.ddq
+
+
+def _visual_model(model: pin.Model, path: Path, xml: str | None, package_dirs: list[str]):
     """The URDF's visual geometry, or ``None`` when it cannot be loaded (missing meshes)."""
     try:
+        if xml is not None:
+            return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                               package_dirs=package_dirs)
         return pin.buildGeomFromUrdf(
             model, str(path), pin.GeometryType.VISUAL, package_dirs=package_dirs
         )
@@ -293,8 +453,14 @@ def suggest_robot_names(name: str) -> list[str]:
     return difflib.get_close_matches(name, ["paper", *example_robot_data_names()], n=3, cutoff=0.5)
 
 
-def load_robot(spec: str | Path | Robot) -> Robot:
+def load_robot(spec: str | Path | Robot, *, joints: str | list[str] = "default",
+               mount_fixed: bool = False) -> Robot:
     """A robot from ``"paper"``, an example-robot-data name, or a path to a ``.urdf``.
+
+    Args:
+        spec: What to load.
+        joints: Joints to control (:meth:`Robot.from_urdf`); the others are locked.
+        mount_fixed: Fix a floating-base example-robot-data robot to the world.
 
     Raises:
         UnknownRobotError: ``spec`` is none of these.
@@ -306,5 +472,5 @@ def load_robot(spec: str | Path | Robot) -> Robot:
     if text == "paper":
         return Robot.paper()
     if text.endswith(".urdf") or Path(text).suffix or "/" in text:
-        return Robot.from_urdf(text)
-    return Robot.from_example_robot_data(text)
+        return Robot.from_urdf(text, joints=joints)
+    return Robot.from_example_robot_data(text, joints=joints, mount_fixed=mount_fixed)

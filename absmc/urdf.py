@@ -29,6 +29,8 @@ class UrdfJoint:
         velocity: Velocity limit in [rad/s] or [m/s]; ``None`` when absent.
         effort: Effort limit in [N·m] or [N]; ``None`` when absent.
         mimic: Name of the joint this one mimics, or ``None``.
+        mimic_multiplier: q = multiplier · q_leader + offset for a mimic joint.
+        mimic_offset: See ``mimic_multiplier``.
     """
 
     name: str
@@ -38,6 +40,8 @@ class UrdfJoint:
     velocity: float | None
     effort: float | None
     mimic: str | None
+    mimic_multiplier: float = 1.0
+    mimic_offset: float = 0.0
 
     @property
     def movable(self) -> bool:
@@ -129,6 +133,8 @@ def read_urdf(path: str | Path) -> UrdfInfo:
                 velocity=_float_or(getattr(limit, "velocity", None), None),
                 effort=_float_or(getattr(limit, "effort", None), None),
                 mimic=j.mimic.joint if j.mimic is not None else None,
+                mimic_multiplier=_float_or(getattr(j.mimic, "multiplier", None), 1.0),
+                mimic_offset=_float_or(getattr(j.mimic, "offset", None), 0.0),
             )
         )
     info = UrdfInfo(path=path, robot_name=robot.name or path.stem, joints=tuple(joints))
@@ -138,3 +144,23 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             "nothing to control"
         )
     return info
+
+
+def pinocchio_ready_xml(path: str | Path) -> str | None:
+    """The URDF text with what Pinocchio's parser refuses but the URDF spec allows filled in.
+
+    urdfdom rejects a ``<limit>`` without ``effort`` or ``velocity``; absmc reads a
+    missing effort limit as "no limit" (SPEC §7), so such attributes are set to 0, which
+    :class:`~absmc.robot.Robot` treats as no limit.
+
+    Returns:
+        The patched XML, or ``None`` when the file needs no patch.
+    """
+    tree = ElementTree.parse(path)
+    patched = False
+    for limit in tree.getroot().iter("limit"):
+        for attr in ("effort", "velocity"):
+            if limit.get(attr) is None:
+                limit.set(attr, "0")
+                patched = True
+    return ElementTree.tostring(tree.getroot(), encoding="unicode") if patched else None

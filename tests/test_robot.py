@@ -400,11 +400,11 @@ def test_only_fixed_joints(tmp_path):
         load_robot(write(tmp_path, "statue.urdf", FIXED_ONLY_URDF))
 
 
-def test_pinocchio_refusal_is_a_robot_model_error(tmp_path):
-    # yourdfpy accepts a <limit> without effort, urdfdom does not
+def test_limit_without_effort_builds_with_no_effort_limit(tmp_path):
+    # urdfdom refuses a <limit> without effort; absmc fills it in as "no limit" (SPEC §7)
     text = THREE_JOINTS_URDF.replace('effort="30" ', "")
-    with pytest.raises(RobotModelError, match="Pinocchio cannot build"):
-        load_robot(write(tmp_path, "no_effort.urdf", text))
+    robot = load_robot(write(tmp_path, "no_effort.urdf", text))
+    assert np.isinf(robot.effort_limit).any()
 
 
 def test_model_without_dof_is_refused():

@@ -1,0 +1,302 @@
+"""Tracking on any URDF arm (SPEC §7): ``absmc track ROBOT``.
+
+Per-joint sinusoids about a home pose inside the position limits (amplitude 0.2 rad,
+prismatic joints 10 % of their range, ω = 0.35π rad/s as in the paper) from an initial
+offset of 0.1 rad (prismatic 5 % of range), under the paper's disturbance pattern scaled
+to each joint's inertia, with torque saturation at the URDF effort limits.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from absmc import figures
+from absmc.controllers import CONTROLLERS, make_controller
+from absmc.disturbances import Disturbance, paper_disturbance
+from absmc.errors import ConfigurationError, ReferenceLimitError
+from absmc.gains import Gains
+from absmc.metrics import Metrics, compute_metrics
+from absmc.output import prepare_out_dir, write_atomically, write_json, write_npz, write_text
+from absmc.references import SinusoidReference
+from absmc.robot import Robot
+from absmc.simulate import SimulationResult, simulate
+
+OMEGA = 0.35 * np.pi
+AMPLITUDE_RAD = 0.2
+OFFSET_RAD = 0.1
+PRISMATIC_AMPLITUDE = 0.10  # fraction of the joint's range
+PRISMATIC_OFFSET = 0.05
+#: Joint inertia at which the disturbance has the paper's size [kg·m²].
+DISTURBANCE_INERTIA = 3.0
+
+
+class EffortLimitWarning(UserWarning):
+    """Some joints have no usable effort limit, or one too low to hold the arm up."""
+
+
+@dataclass(frozen=True)
+class TrackSetup:
+    """The reference, initial state and disturbance of a track run on one robot.
+
+    Attributes:
+        reference: q_d(t).
+        q0: Initial configuration (nq,).
+        amplitude: Reference amplitude per velocity coordinate [rad] or [m].
+        disturbance: d(t, q, q̇) on the plant.
+        disturbance_scale: Factor on the paper's disturbance, per joint.
+    """
+
+    reference: SinusoidReference
+    q0: np.ndarray
+    amplitude: np.ndarray
+    disturbance: Disturbance
+    disturbance_scale: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrackScenario:
+    """Options of ``absmc track``.
+
+    Attributes:
+        duration: Run length [s].
+        dt: Control period [s].
+        substeps: RK4 steps per control period.
+        payload_kg: Point mass at the tool, in the plant only [kg].
+        seed: Seed of the disturbance's random part.
+        controllers: Short names of the controllers to compare.
+        gains: Gains; :meth:`Gains.for_robot` when ``None``.
+        torque_limit: Saturate τ at the URDF effort limits.
+    """
+
+    duration: float = 10.0
+    dt: float = 1e-3
+    substeps: int = 2
+    payload_kg: float = 0.0
+    seed: int = 0
+    controllers: tuple[str, ...] = ("ndo_absmc", "absmc")
+    gains: Gains | None = None
+    torque_limit: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        if unknown or not self.controllers:
+            raise ConfigurationError(f"unknown controller {unknown[0] if unknown else ''!r}; "
+                                     f"choose from {', '.join(CONTROLLERS)}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ConfigurationError(f"duration = {self.duration!r} must be > 0 [s]")
+        if not (np.isfinite(self.dt) and 0 < self.dt <= self.duration):
+            raise ConfigurationError(f"dt = {self.dt!r} must be > 0 and at most the duration")
+        if not (np.isfinite(self.payload_kg) and self.payload_kg >= 0):
+            raise ConfigurationError(f"payload = {self.payload_kg!r} must be ≥ 0 [kg]")
+
+
+def _joint_slices(robot: Robot):
+    """(name, idx_q, nq, idx_v, nv, is_prismatic) per joint with a degree of freedom."""
+    m = robot.model
+    for i in range(1, m.njoints):
+        j = m.joints[i]
+        if j.nv:
+            yield m.names[i], j.idx_q, j.nq, j.idx_v, j.nv, "Prismatic" in j.shortname() or (
+                j.shortname() in ("JointModelPX", "JointModelPY", "JointModelPZ"))
+
+
+def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0) -> TrackSetup:
+    """The reference about a home pose inside the limits, q0 and the scaled disturbance.
+
+    Raises:
+        ReferenceLimitError: The reference or q0 would leave a joint's position limits.
+    """
+    lo, hi = robot.lower_position_limit, robot.upper_position_limit
+    center = robot.q_home.copy()
+    amplitude = np.zeros(robot.nv)
+    offset = np.zeros(robot.nv)
+    for _name, iq, nq, iv, nv, prismatic in _joint_slices(robot):
+        if nq != 1 or nv != 1:  # continuous (cos/sin) or multi-dof joint: no position limit
+            amplitude[iv:iv + nv], offset[iv:iv + nv] = AMPLITUDE_RAD, OFFSET_RAD
+            continue
+        span = hi[iq] - lo[iq] if hi[iq] > lo[iq] else np.inf  # lower == upper: no limit
+        if prismatic:
+            a = PRISMATIC_AMPLITUDE * span if np.isfinite(span) else 0.05
+            off = PRISMATIC_OFFSET * span if np.isfinite(span) else 0.025
+        else:
+            a, off = AMPLITUDE_RAD, OFFSET_RAD
+        if np.isfinite(span):
+            need = 1.1 * (a + off)
+            if span < 2 * need:  # a short range: scale the motion to it
+                a, off = 0.3 * span, 0.15 * span
+                need = 1.1 * (a + off)
+            center[iq] = np.clip(center[iq], lo[iq] + need, hi[iq] - need)
+            sign = 1.0 if center[iq] <= 0.5 * (lo[iq] + hi[iq]) else -1.0
+        else:
+            sign = 1.0
+        amplitude[iv], offset[iv] = a, sign * off
+    reference = SinusoidReference(amplitude, OMEGA, center=center, robot=robot)
+    q0 = robot.integrate(center, offset)
+    check_reference_within_limits(robot, reference, duration, q0)
+    inertia = np.diag(robot.mass_matrix(center))
+    scale = inertia / DISTURBANCE_INERTIA
+    disturbance = paper_disturbance(seed, nv=robot.nv, scale=scale)
+    return TrackSetup(reference, q0, amplitude, disturbance, scale)
+
+
+def check_reference_within_limits(robot: Robot, reference, duration: float, q0=None,
+                                  samples: int = 400) -> None:
+    """Refuse a reference (or initial configuration) outside the position limits.
+
+    Raises:
+        ReferenceLimitError: Names the joint, the value and the limit crossed.
+    """
+    lo, hi = robot.lower_position_limit, robot.upper_position_limit
+    configs = [reference(t)[0] for t in np.linspace(0.0, duration, samples)]
+    if q0 is not None:
+        configs.append(np.asarray(q0))
+    for name, iq, nq, _iv, _nv, _p in _joint_slices(robot):
+        if nq != 1 or not hi[iq] > lo[iq]:  # continuous, or lower == upper (no limit)
+            continue
+        for q in configs:
+            if q[iq] < lo[iq] - 1e-12 or q[iq] > hi[iq] + 1e-12:
+                raise ReferenceLimitError(name, float(q[iq]), float(lo[iq]), float(hi[iq]))
+
+
+def unlimited_effort_joints(robot: Robot) -> list[str]:
+    """Joints whose effort limit is 0, missing or infinite (treated as no limit)."""
+    lim = robot.effort_limit
+    return [robot.dof_joint_names[i] for i in range(robot.nv) if not np.isfinite(lim[i])]
+
+
+def run_track(robot: Robot, scenario: TrackScenario,
+              progress: Callable[[str, float], None] | None = None
+              ) -> tuple[TrackSetup, Gains, dict[str, SimulationResult]]:
+    """Run each controller of the scenario on ``robot`` (plant: robot + payload).
+
+    Warns (EffortLimitWarning) once if some joints have no effort limit.
+    """
+    setup = track_setup(robot, scenario.seed, scenario.duration)
+    gains = scenario.gains or Gains.for_robot(robot)
+    plant = robot.with_payload(scenario.payload_kg) if scenario.payload_kg > 0 else None
+    free = unlimited_effort_joints(robot)
+    if scenario.torque_limit and free:
+        warnings.warn(f"effort limits of {len(free)} joint(s) ({', '.join(free[:4])}"
+                      f"{', ...' if len(free) > 4 else ''}) are 0, missing or infinite: "
+                      "treated as no limit", EffortLimitWarning, stacklevel=2)
+    gravity = np.abs((plant or robot).gravity(setup.reference.center))
+    weak = [robot.dof_joint_names[i] for i in range(robot.nv)
+            if gravity[i] > robot.effort_limit[i]]
+    if scenario.torque_limit and weak:
+        warnings.warn(f"gravity at the home pose needs more torque than the effort limit of "
+                      f"{', '.join(weak)}: the arm cannot hold that pose, expect saturation and "
+                      "tracking loss there", EffortLimitWarning, stacklevel=2)
+    results = {}
+    for name in scenario.controllers:
+        ctrl = make_controller(name, robot, gains, scenario.dt)
+        report = None if progress is None else (lambda f, n=name: progress(n, f))
+        results[name] = simulate(ctrl, setup.reference, duration=scenario.duration,
+                                 disturbance=setup.disturbance, q0=setup.q0, plant=plant,
+                                 substeps=scenario.substeps,
+                                 torque_limit=scenario.torque_limit, progress=report)
+    return setup, gains, results
+
+
+def track_metrics(setup: TrackSetup, results: dict[str, SimulationResult]
+                  ) -> dict[str, Metrics]:
+    """SPEC §6 metrics of each run, with the reference's own amplitudes."""
+    vel = setup.amplitude * OMEGA
+    return {n: compute_metrics(r, setup.amplitude, vel) for n, r in results.items()}
+
+
+def summary_table(robot: Robot, metrics: dict[str, Metrics],
+                  results: dict[str, SimulationResult]) -> str:
+    """Markdown table, one row per joint and controller."""
+    rows = ["| joint | controller | settling q [s] | steady RMS z1 [rad] | chattering [N·m] "
+            "| max abs τ [N·m] | effort limit [N·m] | observer RMS err / RMS d |",
+            "|---|---|---|---|---|---|---|---|"]
+    lim = robot.effort_limit
+    for j, joint in enumerate(robot.dof_joint_names):
+        for name, m in metrics.items():
+            settle = f"{m.settling_time_s[j]:.2f}" if m.settled[j] else "never"
+            rel = m.observer_relative_rms_error
+            obs = "—" if rel is None or rel[j] is None else f"{100 * rel[j]:.1f} %"
+            rows.append(f"| {joint} | {name} | {settle} | {m.rms_error_rad[j]:.1e} | "
+                        f"±{m.chatter_amplitude_Nm[j]:.3g} | {m.max_abs_torque_Nm[j]:.3g} | "
+                        f"{lim[j]:.4g} | {obs} |")
+    viol = ", ".join(f"{n}: {r.torque_limit_violations}" for n, r in results.items())
+    rows.append("")
+    rows.append(f"torque-limit violations (samples with some |τ| above its limit): {viol}")
+    return "\n".join(rows)
+
+
+def observer_gain_summary(metrics: dict[str, Metrics]) -> str | None:
+    """One sentence on what the observer buys against absmc on the same run."""
+    if "ndo_absmc" not in metrics or "absmc" not in metrics:
+        return None
+    a, b = np.array(metrics["ndo_absmc"].rms_error_rad), np.array(metrics["absmc"].rms_error_rad)
+    ca = np.array(metrics["ndo_absmc"].chatter_amplitude_Nm)
+    cb = np.array(metrics["absmc"].chatter_amplitude_Nm)
+    return (f"ndo_absmc vs absmc on the same run: steady RMS error {a.max():.2e} vs "
+            f"{b.max():.2e} rad (worst joint, ratio {b.max() / a.max():.3g}), chattering "
+            f"±{ca.max():.3g} vs ±{cb.max():.3g} N·m (worst joint).")
+
+
+def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenario,
+                        setup: TrackSetup, gains: Gains, results: dict[str, SimulationResult]
+                        ) -> dict[str, Path]:
+    """Write metrics.json, summary.md, figures and run.npz; metrics.json last."""
+    out = prepare_out_dir(out_dir)
+    (out / "metrics.json").unlink(missing_ok=True)
+    metrics = track_metrics(setup, results)
+    paths = {}
+    arrays = {}
+    for name, res in results.items():
+        arrays.update(res.arrays(prefix=f"{name}/"))
+    paths["run.npz"] = write_npz(out / "run.npz", arrays)
+    shown = figures.first_joints(results, figures.MAX_JOINTS_SHOWN)
+    paths["errors.png"] = write_atomically(
+        out / "errors.png", lambda p: figures.error_figure(
+            shown, np.array(metrics[next(iter(metrics))].position_tolerance_rad), p))
+    paths["torques.png"] = write_atomically(out / "torques.png",
+                                            lambda p: figures.torque_figure(shown, p))
+    observed = [r for r in shown.values() if not np.all(np.isnan(r.d_hat))]
+    if observed:
+        paths["observer.png"] = write_atomically(
+            out / "observer.png", lambda p: figures.observer_figure(observed[0], p))
+    summary = [f"# absmc track {robot.name}", "", summary_table(robot, metrics, results), ""]
+    note = observer_gain_summary(metrics)
+    if note:
+        summary += [note, ""]
+    paths["summary.md"] = write_text(out / "summary.md", "\n".join(summary))
+    controllers = {}
+    for name, m in metrics.items():
+        entry = {"gains": gains.to_dict()}
+        entry.update(m.to_dict())
+        entry["torque_limit_violations"] = results[name].torque_limit_violations
+        entry["observer_condition_held"] = results[name].info.get("observer_condition_held")
+        controllers[name] = entry
+    doc = {
+        "robot": robot.name,
+        "nq": robot.nq,
+        "nv": robot.nv,
+        "controlled_joints": list(robot.joint_names),
+        "locked_joints": {k: v.tolist() for k, v in robot.locked_joints.items()},
+        "torque_limit_violations": {n: r.torque_limit_violations for n, r in results.items()},
+        "scenario": {
+            "duration_s": scenario.duration, "control_period_s": scenario.dt,
+            "substeps": scenario.substeps, "payload_kg": scenario.payload_kg,
+            "seed": scenario.seed, "torque_limit": scenario.torque_limit,
+            "reference": "per-joint q_d = home ⊕ A sin(0.35 π t)",
+            "amplitude": setup.amplitude.tolist(), "q0": setup.q0.tolist(),
+            "center": setup.reference.center.tolist(),
+            "disturbance": "paper pattern (-1.5 dq + 2 sin t + w) × M_ii(home) / 3 kg m²",
+            "disturbance_scale": setup.disturbance_scale.tolist(),
+            "effort_limit_Nm": [None if not np.isfinite(x) else float(x)
+                                for x in robot.effort_limit],
+        },
+        "controllers": controllers,
+    }
+    paths["metrics.json"] = write_json(out / "metrics.json", doc)
+    return paths

@@ -1,0 +1,142 @@
+"""`absmc track`: every fixed-base arm example-robot-data ships, and the UR5 targets."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from example_robot_data.robots_loader import ROBOTS
+
+import absmc
+from absmc.cli import main
+from absmc.track import (
+    EffortLimitWarning,
+    TrackScenario,
+    check_reference_within_limits,
+    run_track,
+    track_metrics,
+)
+
+FIXED_BASE = sorted(name for name, loader in ROBOTS.items() if not loader.free_flyer)
+
+
+def test_the_sweep_is_discovered_not_hard_coded():
+    assert len(FIXED_BASE) >= 20 and "ur5" in FIXED_BASE and "panda" in FIXED_BASE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", FIXED_BASE)
+def test_short_track_on_every_fixed_base_arm(name):
+    if not ROBOTS[name].urdf_filename:
+        pytest.skip(f"{name} ships only an SDF model; absmc reads URDF")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = absmc.load_robot(name)
+        setup, _, results = run_track(robot, TrackScenario(duration=0.6,
+                                                           controllers=("ndo_absmc",)))
+    res = results["ndo_absmc"]
+    assert np.all(np.isfinite(res.tau)) and np.all(np.isfinite(res.q))
+    limit = robot.effort_limit
+    assert np.all(np.abs(res.tau_applied) <= limit + 1e-9)  # saturation at the URDF limits
+    too_weak = any(issubclass(w.category, EffortLimitWarning) and "cannot hold" in
+                   str(w.message) for w in caught)
+    if too_weak:  # the URDF's own limits cannot hold the arm up: we said so
+        assert res.torque_limit_violations > 0
+        return
+    # bounded (saturation at small URDF limits may swing it past the initial 0.1 rad)
+    assert np.abs(res.z1).max() <= 0.3
+    assert np.abs(res.z1[-1]).max() < 0.02  # and converging
+    lo, hi = robot.lower_position_limit, robot.upper_position_limit
+    m = robot.model
+    for i in range(1, m.njoints):
+        j = m.joints[i]
+        if j.nq == 1 and hi[j.idx_q] > lo[j.idx_q]:
+            assert np.all(res.q[:, j.idx_q] >= lo[j.idx_q] - 1e-6), m.names[i]
+            assert np.all(res.q[:, j.idx_q] <= hi[j.idx_q] + 1e-6), m.names[i]
+
+
+@pytest.fixture(scope="module")
+def ur5_runs():
+    robot = absmc.load_robot("ur5")
+    out = {}
+    for payload in (0.0, 2.0):
+        setup, _, res = run_track(robot, TrackScenario(payload_kg=payload))
+        out[payload] = (track_metrics(setup, res), res)
+    return out
+
+
+@pytest.mark.slow
+def test_ur5_meets_the_issue_targets(ur5_runs):
+    metrics, results = ur5_runs[0.0]
+    m = metrics["ndo_absmc"]
+    assert max(m.rms_error_rad) <= 1e-3
+    assert all(m.settled) and max(m.settling_time_s) <= 1.0
+    assert results["ndo_absmc"].torque_limit_violations == 0
+
+
+@pytest.mark.slow
+def test_ur5_with_a_2kg_payload_still_converges(ur5_runs):
+    metrics, results = ur5_runs[2.0]
+    m = metrics["ndo_absmc"]
+    assert all(m.settled) and max(m.rms_error_rad) <= 1e-3
+    # the plant differs from the model, so the runs differ from the nominal ones
+    nominal = ur5_runs[0.0][1]["ndo_absmc"]
+    assert np.abs(results["ndo_absmc"].tau - nominal.tau).max() > 1.0
+
+
+def test_reference_outside_the_limits_is_refused():
+    robot = absmc.load_robot("ur5")
+    ref = absmc.SinusoidReference(np.full(6, 4.0), 1.1, center=np.array([0, 0, 0, 0, 0, 0.0]))
+    with pytest.raises(absmc.ReferenceLimitError, match="elbow_joint") as info:
+        check_reference_within_limits(robot, ref, 10.0)
+    assert info.value.upper == pytest.approx(np.pi)
+
+
+def test_track_command_writes_the_documented_keys(tmp_path, capsys):
+    out = tmp_path / "ur5"
+    assert main(["track", "ur5", "--out", str(out), "--duration", "0.3"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["robot"] == "ur5" and doc["nq"] == doc["nv"] == 6
+    assert len(doc["controlled_joints"]) == 6
+    assert set(doc["torque_limit_violations"]) == {"ndo_absmc", "absmc"}
+    for entry in doc["controllers"].values():
+        assert {"settling_time_s", "chatter_amplitude_Nm", "rms_error_rad", "gains",
+                "max_abs_torque_Nm", "observer_rms_error_Nm",
+                "torque_variation_Nm_per_s", "velocity_settling_time_s"} <= set(entry)
+    assert (out / "run.npz").exists() and (out / "replay.html").exists()
+    assert "| shoulder_pan_joint | ndo_absmc |" in capsys.readouterr().out
+
+
+def test_track_command_gains_and_controller_options(tmp_path):
+    out = tmp_path / "p"
+    assert main(["track", "panda", "--out", str(out), "--duration", "0.2", "--controller",
+                 "smc", "--gains", "c1=3"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert list(doc["controllers"]) == ["smc"]
+    assert doc["controllers"]["smc"]["gains"]["c1"] == 3.0
+    assert "panda_finger_joint1" in doc["locked_joints"]
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["track", "ur55"], "did you mean ur5"),
+    (["track", "go1"], "--mount-fixed"),
+    (["track", "ur5", "--controller", "pid"], "choose from"),
+    (["track", "ur5", "--gains", "c1=0"], "must be > 0"),
+    (["track", "ur5", "--payload", "-2"], "≥ 0"),
+    (["info", "nowhere/arm.urdf"], "not found"),
+])
+def test_track_and_info_errors_are_one_line(args, needle, capsys, tmp_path):
+    try:
+        code = main([*args, "--out", str(tmp_path)] if args[0] == "track" else args)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert needle in err[-1] and "Traceback" not in "".join(err)
+
+
+def test_info_lists_joints_limits_and_default_gains(capsys):
+    assert main(["info", "panda"]) == 0
+    text = capsys.readouterr().out
+    assert "panda_joint4" in text and "-3.072" in text and "default gains" in text
+    assert "locked" in text and "panda_finger_joint1" in text
