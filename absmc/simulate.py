@@ -4,10 +4,16 @@ The plant integrates M q̈ + C q̇ + G = τ + d with Pinocchio's ABA by classica
 tangent space (q advanced with ``pin.integrate``, so joints with nq ≠ nv are handled),
 ``substeps`` RK4 steps per control period, τ held constant over the period and d
 evaluated at every stage.
+
+Speed (SPEC §8): on a vector-space model (:attr:`Robot.is_vector_space`, where
+``pin.integrate`` is q + dv bit for bit) the stage arithmetic runs compiled on
+preallocated buffers and ABA writes into the plant's data without copies; d at the first
+stage of a period is the recorded d(t_k, q_k, q̇_k), evaluated once.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -82,21 +88,68 @@ class SimulationResult:
         return {prefix + name: getattr(self, name) for name in self.ARRAYS}
 
 
-def _rk4_step(plant: Robot, q, v, tau, t, h, disturbance):
-    def accel(tq, qq, vv):
-        d = disturbance(tq, qq, vv) if disturbance is not None else 0.0
-        return plant.forward_dynamics(qq, vv, tau + d)
+class _RK4:
+    """Classical RK4 steps of the plant under a held torque τ and the disturbance d.
 
-    a1 = accel(t, q, v)
-    q2, v2 = plant.integrate(q, 0.5 * h * v), v + 0.5 * h * a1
-    a2 = accel(t + 0.5 * h, q2, v2)
-    q3, v3 = plant.integrate(q, 0.5 * h * v2), v + 0.5 * h * a2
-    a3 = accel(t + 0.5 * h, q3, v3)
-    q4, v4 = plant.integrate(q, h * v3), v + h * a3
-    a4 = accel(t + h, q4, v4)
-    q_next = plant.integrate(q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
-    v_next = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-    return q_next, v_next
+    Args:
+        plant: The simulated robot.
+        disturbance: d(t, q, q̇), or ``None``.
+        velocity_bound: |q̇_i| above this [rad/s] makes :meth:`step` report a bad state.
+    """
+
+    def __init__(self, plant: Robot, disturbance: Disturbance | None, velocity_bound: float):
+        self.plant = plant
+        self.disturbance = disturbance
+        self.velocity_bound = float(velocity_bound)
+        self.vector_space = plant.is_vector_space
+        if self.vector_space:
+            from absmc.controllers.base import compiled_kernels
+
+            self._stage = compiled_kernels().rk4_stage
+            self._r = np.zeros((9, plant.nv))
+            self._tau_d = np.zeros(plant.nv)
+            self._a = plant.acceleration_view()
+
+    def step(self, q, v, tau, t, h, d_first=None):
+        """(q, q̇) after one RK4 step of h [s] from time t [s], and whether it is finite.
+
+        ``d_first`` is d(t, q, q̇) when the caller has it already.
+        """
+        if not self.vector_space:
+            return self._step_manifold(q, v, tau, t, h, d_first)
+        plant, dist, r, a = self.plant, self.disturbance, self._r, self._a
+        times = (t, t + 0.5 * h, t + 0.5 * h, t + h)
+        qs, vs = q, v
+        for stage in range(4):
+            if dist is None:
+                tau_d = tau
+            else:
+                d = d_first if stage == 0 and d_first is not None else dist(times[stage], qs, vs)
+                tau_d = np.add(tau, d, out=self._tau_d)
+            plant.update_forward_dynamics(qs, vs, tau_d)
+            ok = self._stage(stage, h, q, v, a, r, self.velocity_bound)
+            qs, vs = r[0], r[1]
+        return r[7].copy(), r[8].copy(), ok
+
+    def _step_manifold(self, q, v, tau, t, h, d_first):
+        plant, dist = self.plant, self.disturbance
+
+        def accel(tq, qq, vv, d=None):
+            if d is None:
+                d = dist(tq, qq, vv) if dist is not None else 0.0
+            return plant.forward_dynamics(qq, vv, tau + d)
+
+        a1 = accel(t, q, v, d_first)
+        q2, v2 = plant.integrate(q, 0.5 * h * v), v + 0.5 * h * a1
+        a2 = accel(t + 0.5 * h, q2, v2)
+        q3, v3 = plant.integrate(q, 0.5 * h * v2), v + 0.5 * h * a2
+        a3 = accel(t + 0.5 * h, q3, v3)
+        q4, v4 = plant.integrate(q, h * v3), v + h * a3
+        a4 = accel(t + h, q4, v4)
+        q_next = plant.integrate(q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
+        v_next = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        ok = bool(np.all(np.isfinite(q_next)) and np.all(np.abs(v_next) <= self.velocity_bound))
+        return q_next, v_next, ok
 
 
 def simulate(
@@ -161,17 +214,20 @@ def simulate(
     rows = n_steps + 1
     rec = {name: np.empty((rows, n)) for name, n in (
         ("q", model.nq), ("v", model.nv), ("q_ref", model.nq), ("v_ref", model.nv),
-        ("a_ref", model.nv), ("z1", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
+        ("a_ref", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
         ("d", model.nv), ("d_hat", model.nv), ("D_hat", model.nv))}
     t_rec = h * np.arange(rows)
     violations = 0
     hs = h / int(substeps)
     report_every = max(1, rows // 100)
+    rk4 = _RK4(plant, disturbance, velocity_bound)
+    zero = np.zeros(model.nv)
     for k in range(rows):
         t = t_rec[k]
         q_d, v_d, a_d = reference(t)
         tau = controller(q, v, q_d, v_d, a_d)
-        if not np.all(np.isfinite(tau)):
+        # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
+        if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])
             raise DivergenceError(t, model.dof_joint_names[j], "controller torque is not finite")
         tau_applied = tau
@@ -180,23 +236,28 @@ def simulate(
             if over.any():
                 violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
+        d = disturbance(t, q, v) if disturbance is not None else zero
         rec["q"][k], rec["v"][k] = q, v
         rec["q_ref"][k], rec["v_ref"][k], rec["a_ref"][k] = q_d, v_d, a_d
-        rec["z1"][k] = model.difference(q_d, q)
-        rec["tau"][k], rec["tau_applied"][k] = tau, tau_applied
-        rec["d"][k] = disturbance(t, q, v) if disturbance is not None else 0.0
+        rec["tau"][k], rec["tau_applied"][k], rec["d"][k] = tau, tau_applied, d
         d_hat, D_hat = controller.d_hat, controller.D_hat
         rec["d_hat"][k] = np.nan if d_hat is None else d_hat
         rec["D_hat"][k] = np.nan if D_hat is None else D_hat
         if k == n_steps:
             break
         for i in range(int(substeps)):
-            q, v = _rk4_step(plant, q, v, tau_applied, t + i * hs, hs, disturbance)
-        _check_state(plant, q, v, t + h, velocity_bound)
+            q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None)
+        if not ok:
+            _check_state(plant, q, v, t + h, velocity_bound)
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:
         progress(1.0)
+    if model.is_vector_space:
+        rec["z1"] = rec["q"] - rec["q_ref"]  # q ⊖ q_d
+    else:
+        rec["z1"] = np.array([model.difference(qd, qk)
+                              for qd, qk in zip(rec["q_ref"], rec["q"], strict=True)])
     info = {}
     observer = getattr(controller, "observer", None)
     if observer is not None and hasattr(observer, "check_condition"):

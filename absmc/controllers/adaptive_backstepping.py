@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from absmc.controllers.base import Controller
+from absmc.controllers.base import CompiledController
 from absmc.errors import ConfigurationError
 from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
@@ -16,12 +16,7 @@ from absmc.observers.ndo import NonlinearDisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
 
 
-def sat(x: np.ndarray) -> np.ndarray:
-    """Per-joint saturation (paper eq. 16 with s/ρ): x for |x| < 1, sign(x) otherwise."""
-    return np.clip(x, -1.0, 1.0)
-
-
-class AdaptiveBacksteppingSMC(Controller):
+class AdaptiveBacksteppingSMC(CompiledController):
     """Backstepping sliding mode control with an adaptive estimate D̂ (SPEC §2).
 
     .. math::
@@ -33,8 +28,11 @@ class AdaptiveBacksteppingSMC(Controller):
 
         τ = τ_{BS} − \\hat d, \\qquad \\dot{\\hat D} = η M^{-T} s,
 
-    with σ(s) = sat(s/ρ) (paper eq. 17) or sgn(s) (eq. 15), and d̂ from an observer or 0.
-    The adaptive law is integrated by forward Euler at the control period.
+    with σ(s) = sat(s/ρ) (paper eq. 17; sat(x) = x for |x| < 1, sign(x) otherwise, per
+    joint) or sgn(s) (eq. 15), and d̂ from an observer or 0. The adaptive law is integrated
+    by forward Euler at the control period. The law, and the NDO when it is the observer,
+    run compiled (:mod:`absmc.controllers._kernels`); another observer is called through
+    its :meth:`~DisturbanceObserver.update` on the generic path.
 
     Args:
         robot: The controller's model.
@@ -51,24 +49,31 @@ class AdaptiveBacksteppingSMC(Controller):
             raise ConfigurationError(f"switching must be 'sat' or 'sgn', got {switching!r}")
         self.switching = switching
         self.observer = observer
+        # The kernel embeds the NDO's update; any other observer needs the generic path.
+        self._observer_in_kernel = type(observer) is NonlinearDisturbanceObserver
+        self._fused = self._fused and (observer is None or self._observer_in_kernel)
 
     def _reset_state(self) -> None:
-        self._D_hat = np.zeros(self.robot.nv)
+        k = self._k
+        n = self.robot.nv
         if self.observer is not None:
-            self.observer.reset(self.robot.nv)
+            self.observer.reset(n)
+        in_kernel = self._fused and self._observer_in_kernel
+        self._cs[k.CS_SAT] = self.switching == "sat"
+        self._cs[k.CS_OBSERVE] = in_kernel
+        self._obs = (self.observer.kernel_state if in_kernel else
+                     (np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(6)))
+
+    def _kernel_and_state(self) -> tuple:
+        M, C, G = self.robot.dynamics_views()
+        return self._k.absmc_step, (M, C, G, self._w, self._wm, self._cs, *self._obs)
 
     def _law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
-        g = self._g
-        c1, k1, gamma = g["c1"], g["k1"], g["gamma"]
-        z2 = dz1 + c1 * z1
-        s = k1 * z1 + z2
-        self.s = s
-        sigma = sat(s / g["rho"]) if self.switching == "sat" else np.sign(s)
-        u = -k1 * (z2 - c1 * z1) + a_d - c1 * dz1 - gamma * s - g["delta"] * gamma * sigma
-        tau = terms.nle - self._D_hat + terms.M @ u
+        self._load_terms(z1, dz1, terms)
+        self._k.absmc_law(v, a_d, terms.C, terms.G, self._w, self._wm, self._cs, *self._obs)
+        tau = self._w[self._k.TAU].copy()
         if self.observer is not None:
-            tau = tau - self.observer.update(v, terms, self._tau_prev)
-        self._D_hat = self._D_hat + self.dt * g["eta"] * (terms.Minv.T @ s)
+            tau -= self.observer.update(v, terms, self._tau_prev)
         return tau
 
     @property
@@ -79,7 +84,7 @@ class AdaptiveBacksteppingSMC(Controller):
     @property
     def D_hat(self) -> np.ndarray:
         """The adaptive estimate D̂ (nv,) in [N·m] used at the next step."""
-        return self._D_hat.copy()
+        return self._w[self._k.D_HAT].copy()
 
 
 class ABSMC(AdaptiveBacksteppingSMC):
@@ -105,7 +110,7 @@ class NDOABSMC(AdaptiveBacksteppingSMC):
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  observer: DisturbanceObserver | None = None):
-        gains = gains if gains is not None else Gains.paper()
+        gains = gains if gains is not None else Gains.for_robot(robot)
         if observer is None:
             observer = NonlinearDisturbanceObserver(gains.eps, dt)
         super().__init__(robot, gains, dt, switching="sat", observer=observer)

@@ -25,7 +25,8 @@ class Controller(ABC):
 
     Args:
         robot: The controller's model of the arm.
-        gains: Shared gains (SPEC §2); :meth:`Gains.paper` by default.
+        gains: Shared gains (SPEC §2); :meth:`Gains.for_robot` (the SPEC §7 rule) by
+            default.
         dt: Control period h in [s].
     """
 
@@ -36,7 +37,7 @@ class Controller(ABC):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
         self.robot = robot
-        self.gains = gains if gains is not None else Gains.paper()
+        self.gains = gains if gains is not None else Gains.for_robot(robot)
         self.dt = float(dt)
         self._g = self.gains.for_joints(robot.nv)
         self._ready = False
@@ -66,23 +67,30 @@ class Controller(ABC):
 
         Returns:
             Joint torque τ (nv,) in [N·m] to hold over the next period.
+
+        Raises:
+            ShapeError: An input does not have nq or nv entries.
+            NonFiniteError: An input is not finite.
         """
         if not self._ready:
             raise ControllerStateError(f"call {type(self).__name__}.reset(q0, v0) before "
                                        "the first control step")
-        r = self.robot
-        q = r.check_q(q, "q")
-        v = r.check_v(v, "v")
-        q_d = r.check_q(q_d, "q_d")
-        v_d = r.check_v(v_d, "v_d")
-        a_d = r.check_v(a_d, "a_d")
-        z1 = r.difference(q_d, q)  # z1 = q ⊖ q_d (paper §3.2, step 1)
-        dz1 = v - v_d
-        terms = r.dynamics(q, v)
-        tau = self._law(z1, dz1, a_d, v, terms)
+        tau = self._step(q, v, q_d, v_d, a_d)
         self._tau_prev = tau
         self.tau = tau
         return tau.copy()
+
+    def _checked(self, q, v, q_d, v_d, a_d) -> tuple[np.ndarray, ...]:
+        """The inputs as float arrays of the robot's sizes, or ShapeError/NonFiniteError."""
+        r = self.robot
+        return (r.check_q(q, "q"), r.check_v(v, "v"), r.check_q(q_d, "q_d"),
+                r.check_v(v_d, "v_d"), r.check_v(a_d, "a_d"))
+
+    def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
+        """Checks, z1 = q ⊖ q_d (paper §3.2, step 1), every dynamics term, then :meth:`_law`."""
+        q, v, q_d, v_d, a_d = self._checked(q, v, q_d, v_d, a_d)
+        z1 = self.robot.difference(q_d, q)
+        return self._law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v))
 
     step = __call__
 
@@ -104,3 +112,102 @@ class Controller(ABC):
     def D_hat(self) -> np.ndarray | None:
         """The adaptive estimate D̂ (nv,) in [N·m], or ``None`` without adaptation."""
         return None
+
+
+def compiled_kernels():
+    """The module of compiled kernels; numba is imported with it, on first use only."""
+    from absmc.controllers import _kernels
+
+    return _kernels
+
+
+class CompiledController(Controller):
+    """A controller whose whole period runs as one compiled kernel on preallocated buffers.
+
+    The fast path (SPEC §8): three Pinocchio passes fill M, C and G in the robot's data
+    (:meth:`Robot.update_dynamics`), then one kernel checks the inputs, forms z1 and ż1 and
+    runs the law, the observer and the adaptive law; nothing is allocated but the returned
+    copy of τ. Inputs that are not float arrays of the right sizes, or not finite, fall
+    back to the usual checks, which convert them or raise the usual ShapeError or
+    NonFiniteError.
+
+    The kernel runs only when the class that defines :meth:`_law` also defines
+    :meth:`_kernel_and_state`: a subclass that overrides :meth:`_law` gets the generic path
+    (:meth:`Controller._step`), which calls its law with every dynamics term.
+    """
+
+    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3):
+        super().__init__(robot, gains, dt)
+        k = self._k = compiled_kernels()
+        n = robot.nv
+        self._w = np.zeros((k.W_ROWS, n))
+        for row, gain in ((k.C1, "c1"), (k.K1, "k1"), (k.GAMMA, "gamma"), (k.DELTA, "delta"),
+                          (k.ETA, "eta"), (k.RHO, "rho")):
+            self._w[row] = self._g[gain]
+        self._wm = np.zeros((2, n, n))
+        self._cs = np.zeros(6)
+        self._cs[k.CS_DT] = self.dt
+        self._cs[k.CS_NQ] = robot.nq
+        self._cs[k.CS_VECTOR_SPACE] = robot.is_vector_space
+        self._tau = self._w[k.TAU]
+        owner = next(c for c in type(self).__mro__ if "_law" in c.__dict__)
+        self._fused = "_kernel_and_state" in owner.__dict__
+        self._run = None
+
+    def reset(self, q0, v0=None) -> None:
+        """Start a run from measured state (q0, q̇0); q̇0 = 0 by default."""
+        super().reset(q0, v0)
+        k = self._k
+        for row in (k.D_HAT, k.TAU, k.S):
+            self._w[row] = 0.0
+        self._cs[k.CS_HAS_TAU] = 0.0
+        self.s = self._w[k.S]
+        self._run = self._fast_step() if self._fused else None
+
+    def __call__(self, q, v, q_d, v_d, a_d) -> np.ndarray:
+        """One control period, as :meth:`Controller.__call__` (same inputs, output, errors)."""
+        run = self._run
+        if run is None:  # before reset, or the generic path
+            return super().__call__(q, v, q_d, v_d, a_d)
+        try:
+            status = run(q, v, q_d, v_d, a_d)
+        except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
+            status = self._k.BAD_INPUT
+        if status != self._k.OK:
+            run(*self._checked(q, v, q_d, v_d, a_d))  # converts, or raises for bad inputs
+        self._tau_prev = self.tau = self._tau
+        return self._tau.copy()
+
+    step = __call__
+
+    def _fast_step(self):
+        """The step as a closure over the buffers: Pinocchio's passes, then the kernel."""
+        kernel, state = self._kernel_and_state()
+        update = self.robot.dynamics_updater()
+        if self.robot.is_vector_space:
+            def run(q, v, q_d, v_d, a_d):
+                update(q, v)
+                return kernel(q, v, q_d, v_d, a_d, *state)
+        else:
+            difference, z1 = self.robot.difference, self._w[self._k.Z1]
+
+            def run(q, v, q_d, v_d, a_d):
+                z1[:] = difference(q_d, q)
+                update(q, v)
+                return kernel(q, v, q_d, v_d, a_d, *state)
+        return run
+
+    @abstractmethod
+    def _kernel_and_state(self) -> tuple:
+        """The compiled step and the buffers it takes after (q, q̇, q_d, q̇_d, q̈_d).
+
+        The kernel reads M, C and G from the robot's data (filled just before), leaves τ
+        in the work buffer's TAU row and returns its status.
+        """
+
+    def _load_terms(self, z1: np.ndarray, dz1: np.ndarray, terms: DynamicsTerms) -> None:
+        """Put z1, ż1 and M into the kernel's buffers (generic path)."""
+        k = self._k
+        self._w[k.Z1] = z1
+        self._w[k.DZ1] = dz1
+        self._wm[k.M_SYM] = terms.M

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from absmc.controllers.base import Controller
+from absmc.controllers.base import CompiledController
 from absmc.robot import DynamicsTerms
 
 
-class SMC(Controller):
+class SMC(CompiledController):
     """Computed-torque sliding mode control with a constant-rate reaching law.
 
     .. math::
@@ -17,7 +17,8 @@ class SMC(Controller):
         τ = M (q̈_d − λ ż_1 − K\\,\\mathrm{sgn}(s)) + C q̇ + G, \\quad K = δ γ.
 
     The surface and the switching gain are the ones ABSMC uses, so the three methods of
-    the paper's comparison share their gains (SPEC §4).
+    the paper's comparison share their gains (SPEC §4). The law is compiled
+    (:mod:`absmc.controllers._kernels`).
     """
 
     name = "smc"
@@ -25,10 +26,11 @@ class SMC(Controller):
     def _reset_state(self) -> None:
         pass
 
+    def _kernel_and_state(self) -> tuple:
+        M, C, G = self.robot.dynamics_views()
+        return self._k.smc_step, (M, C, G, self._w, self._wm, self._cs)
+
     def _law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
-        g = self._g
-        lam = g["c1"] + g["k1"]
-        s = dz1 + lam * z1
-        self.s = s
-        K = g["delta"] * g["gamma"]
-        return terms.M @ (a_d - lam * dz1 - K * np.sign(s)) + terms.nle
+        self._load_terms(z1, dz1, terms)
+        self._k.smc_law(v, a_d, terms.C, terms.G, self._w, self._wm, self._cs)
+        return self._w[self._k.TAU].copy()

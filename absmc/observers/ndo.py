@@ -91,43 +91,58 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         self.eps = float(eps)
         self.dt = float(dt)
         self.mdot_check_every = int(mdot_check_every)
-        self.d_hat = np.zeros(0)
+        self.reset(0)
 
     def reset(self, nv: int) -> None:
         """Forget the past: d̂ = 0, no previous sample."""
+        from absmc.controllers import _kernels as k  # numba, on first use
+
+        self._k = k
         self._X = lower_triangular_ones(nv)
-        self._hepsX = self.dt * self.eps * self._X
-        self.d_hat = np.zeros(nv)
-        self._p_prev: np.ndarray | None = None
-        self._beta_prev: np.ndarray | None = None  # C_kᵀ q̇_k − G_k
-        self._K_prev: np.ndarray | None = None
-        self._count = 0
-        self.mdot_norm_sup = 0.0
-        self.m_max_sup = 0.0
+        ov = np.zeros((k.O_ROWS, nv))
+        om = np.zeros((k.OM_MATS, nv, nv))
+        om[k.OM_HEPSX] = self.dt * self.eps * self._X
+        os = np.zeros(6)
+        os[k.OS_DT] = self.dt
+        os[k.OS_EVERY] = self.mdot_check_every
+        #: The observer's state as the compiled update reads and writes it (rows and
+        #: scalars described in :mod:`absmc.controllers._kernels`): d̂_k, p_{k−1},
+        #: β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, hεX, K_{k−1}, the sample count and the
+        #: sup of ‖Ṁ‖₂ and λmax(M) seen so far.
+        self.kernel_state = (ov, om, os)
+        self._no_tau = np.zeros(nv)
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        """The current estimate d̂ (nv,) in [N·m] (a view, updated in place)."""
+        return self.kernel_state[0][self._k.O_DHAT]
+
+    @property
+    def mdot_norm_sup(self) -> float:
+        """The largest ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ over the checked samples since reset."""
+        return float(self.kernel_state[2][self._k.OS_MDOT_SUP])
+
+    @property
+    def m_max_sup(self) -> float:
+        """The largest λmax(M) in [kg·m²] over the checked samples since reset."""
+        return float(self.kernel_state[2][self._k.OS_MMAX_SUP])
 
     def gain(self, M: np.ndarray) -> np.ndarray:
-        """K = (I + h L)⁻¹ h L = I − M (M + h ε X)⁻¹ at inertia M."""
+        """K = (I + h L)⁻¹ h L = I − M (M + h ε X)⁻¹ at inertia M (the update's gain)."""
         n = M.shape[0]
         # M (M + hεX)⁻¹ = ((M + hεX)ᵀ⁻¹ Mᵀ)ᵀ: one solve, no explicit inverse.
-        return np.eye(n) - np.linalg.solve((M + self._hepsX).T, M.T).T
+        return np.eye(n) - np.linalg.solve((M + self.dt * self.eps * self._X).T, M.T).T
 
     def update(self, v: np.ndarray, terms: DynamicsTerms, tau_prev: np.ndarray | None
                ) -> np.ndarray:
-        """Take sample k, return d̂_k: the estimate of d over the period that just ended."""
-        p = terms.M @ v
-        if self._p_prev is not None and tau_prev is not None:
-            y = (p - self._p_prev) / self.dt - tau_prev - self._beta_prev
-            self.d_hat = self.d_hat + self._K_prev @ (y - self.d_hat)
-        self._p_prev = p
-        self._beta_prev = terms.C.T @ v - terms.G
-        self._K_prev = self.gain(terms.M)
-        if self.mdot_check_every and self._count % self.mdot_check_every == 0:
-            mdot = terms.C + terms.C.T
-            self.mdot_norm_sup = max(self.mdot_norm_sup, float(np.max(np.abs(
-                np.linalg.eigvalsh(mdot)))))
-            self.m_max_sup = max(self.m_max_sup, float(np.linalg.eigvalsh(terms.M)[-1]))
-        self._count += 1
-        return self.d_hat
+        """Take sample k, return d̂_k: the estimate of d over the period that just ended.
+
+        ‖Ṁ‖₂ and λmax(M) are evaluated every ``mdot_check_every`` samples, from the first.
+        """
+        has_tau = tau_prev is not None
+        return self._k.ndo_update(np.asarray(v, dtype=float), terms.M, terms.C, terms.G,
+                                  tau_prev if has_tau else self._no_tau, has_tau,
+                                  *self.kernel_state).copy()
 
     def check_condition(self) -> bool:
         """Warn (ObserverConditionWarning) if ε ≤ sup ‖Ṁ‖₂ seen so far; return whether it held."""

@@ -1,0 +1,414 @@
+"""Compiled kernels of one control period and of one RK4 stage (numba, SPEC §8).
+
+A control step on a 6-joint arm is a few dozen operations on 6-vectors and 6×6 matrices.
+Done with whole-array NumPy, each operation costs about 1 µs of call overhead and the step
+costs 10–20 times what Pinocchio needs for M, C and G. Here the whole step (input checks,
+control law, observer and adaptive law) is one compiled call on preallocated buffers.
+
+The arithmetic is the one of the plain NumPy formulas, written element by element in the
+same order; only the small linear algebra differs in rounding: a Cholesky solve for M⁻¹ s
+in place of Pinocchio's M⁻¹, an LU of M + hεX (partial pivoting) applied to one vector in
+place of the gain matrix K = I − M (M + hεX)⁻¹, and Jacobi rotations for the eigenvalues
+of the ‖Ṁ‖ check. A 10 s paper run matches the plain version to 1e-13.
+
+This module imports numba, so :mod:`absmc` imports it on first use only (``import absmc``
+stays light). The kernels are compiled once per machine and cached next to this file (or
+in numba's user cache when that folder is read-only).
+
+Buffer layouts (rows of one float array, each row of length nv):
+
+- Controller work ``w``: rows ``C1, K1, GAMMA, DELTA, ETA, RHO`` (gains), ``D_HAT`` (D̂),
+  ``TAU`` (τ of the last step), ``S`` (sliding variable), ``Z1``, then scratch.
+- Controller scalars ``cs``: ``[dt, has_tau, nq, vector_space, sat, observe]`` (h in [s];
+  the others 0/1 flags or a size). On a vector space the kernel computes z1 = q − q_d;
+  otherwise the caller writes z1 = q ⊖ q_d into ``w[Z1]`` first.
+- Controller matrices ``wm`` (2, nv, nv): symmetrised M and the Cholesky factor of M.
+- NDO state ``ov`` rows ``O_DHAT`` (d̂), ``O_PPREV`` (p_{k−1}), ``O_BPREV`` (β_{k−1}),
+  ``O_PIV`` (row swaps of the LU), then scratch; ``om`` (OM_MATS, nv, nv): ``hεX``,
+  M_{k−1}, the LU factors of M_{k−1} + hεX, then scratch; ``os`` scalars
+  ``[dt, count, has_prev, mdot_sup, m_max_sup, check_every]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# Controller work rows.
+C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE = range(14)
+W_ROWS = 14
+CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE = range(6)
+# Controller matrices.
+M_SYM, CHOL = range(2)
+# NDO state rows, matrices and scalars.
+O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X = range(7)
+O_ROWS = 7
+OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z = range(5)
+OM_MATS = 5
+OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY = range(6)
+
+#: Status codes of the step kernels.
+OK, BAD_INPUT = 0, 1
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+_vec = nb.float64[:]
+_mat = nb.float64[:, :]
+_mat3 = nb.float64[:, :, :]
+
+
+# ---------------------------------------------------------------------------- helpers
+@nb.njit(**_JIT)
+def _finite_of_size(x, n):
+    if x.shape[0] != n:
+        return False
+    for i in range(n):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@nb.njit(**_JIT)
+def _inputs_ok(q, v, q_d, v_d, a_d, nq, nv):
+    return (_finite_of_size(q, nq) and _finite_of_size(v, nv) and _finite_of_size(q_d, nq)
+            and _finite_of_size(v_d, nv) and _finite_of_size(a_d, nv))
+
+
+@nb.njit(**_JIT)
+def _symmetrise_upper(A, out):
+    """Out = triu(A) + triu(A, 1)ᵀ (Pinocchio's CRBA defines the upper triangle)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = A[i, j]
+            out[j, i] = A[i, j]
+
+
+@nb.njit(**_JIT)
+def _matvec(A, x, out):
+    """Out = A x."""
+    n = A.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+
+
+@nb.njit(**_JIT)
+def _cholesky_solve(A, L, b, x):
+    """X = A⁻¹ b for symmetric positive definite A (L: scratch for its Cholesky factor)."""
+    n = A.shape[0]
+    for j in range(n):
+        acc = A[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        L[j, j] = math.sqrt(acc)
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    for i in range(n):  # L y = b
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * x[k]
+        x[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * x[k]
+        x[i] = acc / L[i, i]
+
+
+@nb.njit(**_JIT)
+def _lu_factor(A, piv):
+    """A ← its LU factors with partial pivoting (as LAPACK's getrf); row swaps in ``piv``."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            A[i, k] = f
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+
+
+@nb.njit(**_JIT)
+def _lu_solve(LU, piv, b, x):
+    """X = A⁻¹ b from the factors of :func:`_lu_factor`."""
+    n = LU.shape[0]
+    for i in range(n):
+        x[i] = b[i]
+    for k in range(n):
+        p = int(piv[k])
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for i in range(n):
+        acc = x[i]
+        for k in range(i):
+            acc -= LU[i, k] * x[k]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for k in range(i + 1, n):
+            acc -= LU[i, k] * x[k]
+        x[i] = acc / LU[i, i]
+
+
+@nb.njit(**_JIT)
+def _symmetric_eig_extremes(A, work):
+    """(max |λ|, max λ) of a symmetric matrix A, by cyclic Jacobi rotations on ``work``."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = A[i, j]
+    for _sweep in range(50):
+        off = 0.0
+        diag = 0.0
+        for i in range(n):
+            diag += work[i, i] * work[i, i]
+            for j in range(i + 1, n):
+                off += work[i, j] * work[i, j]
+        if off <= 1e-30 * diag or off == 0.0:
+            break
+        for p in range(n - 1):
+            for r in range(p + 1, n):
+                apr = work[p, r]
+                if apr == 0.0:
+                    continue
+                theta = (work[r, r] - work[p, p]) / (2.0 * apr)
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp = work[k, p]
+                    akr = work[k, r]
+                    work[k, p] = c * akp - s * akr
+                    work[k, r] = s * akp + c * akr
+                for k in range(n):
+                    apk = work[p, k]
+                    ark = work[r, k]
+                    work[p, k] = c * apk - s * ark
+                    work[r, k] = s * apk + c * ark
+    norm = 0.0
+    top = -np.inf
+    for i in range(n):
+        norm = max(norm, abs(work[i, i]))
+        top = max(top, work[i, i])
+    return norm, top
+
+
+# ---------------------------------------------------------------------------- observer
+@nb.njit(**_JIT)
+def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
+    """One NDO update (SPEC §3, momentum form); d̂_k lands in ``ov[O_DHAT]``.
+
+    p_k = M_k q̇_k; y = (p_k − p_{k−1})/h − τ_{k−1} − β_{k−1}; with r = y − d̂,
+    d̂ += K_{k−1} r = r − M_{k−1} (M_{k−1} + hεX)⁻¹ r; then β_k = C_kᵀ q̇_k − G_k, the LU
+    factors of M_k + hεX and M_k are kept for the next sample; ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and
+    λmax(M) every ``os[OS_EVERY]`` samples.
+    """
+    n = v.shape[0]
+    dt = os[OS_DT]
+    d_hat, p, r, x = ov[O_DHAT], ov[O_P], ov[O_R], ov[O_X]
+    _matvec(M, v, p)
+    if os[OS_HAS_PREV] != 0.0 and has_tau:
+        p_prev, beta_prev = ov[O_PPREV], ov[O_BPREV]
+        for i in range(n):
+            y = (p[i] - p_prev[i]) / dt - tau_prev[i] - beta_prev[i]
+            r[i] = y - d_hat[i]
+        _lu_solve(om[OM_LU], ov[O_PIV], r, x)
+        M_prev = om[OM_MPREV]
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += M_prev[i, j] * x[j]
+            d_hat[i] = d_hat[i] + (r[i] - acc)
+    LU, M_prev, hepsX = om[OM_LU], om[OM_MPREV], om[OM_HEPSX]
+    for i in range(n):
+        ov[O_PPREV, i] = p[i]
+        acc = 0.0
+        for j in range(n):
+            acc += C[j, i] * v[j]
+            M_prev[i, j] = M[i, j]
+            LU[i, j] = M[i, j] + hepsX[i, j]
+        ov[O_BPREV, i] = acc - G[i]
+    _lu_factor(LU, ov[O_PIV])
+    every = int(os[OS_EVERY])
+    count = int(os[OS_COUNT])
+    if every > 0 and count % every == 0:
+        A, Z = om[OM_A], om[OM_Z]
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = C[i, j] + C[j, i]
+        mdot_norm, _ = _symmetric_eig_extremes(A, Z)
+        _, m_max = _symmetric_eig_extremes(M, Z)
+        os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
+        os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
+    os[OS_COUNT] = count + 1
+    os[OS_HAS_PREV] = 1.0
+
+
+@nb.njit(**_JIT)
+def ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
+    """:func:`_ndo_update` for a standalone observer; returns d̂_k (a view of ``ov``)."""
+    _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os)
+    return ov[O_DHAT]
+
+
+# ---------------------------------------------------------------------------- control laws
+@nb.njit(**_JIT)
+def _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
+    """Check the inputs; then z1, ż1 = q̇ − q̇_d into ``w`` and the symmetric M into ``wm``."""
+    n = w.shape[1]
+    if not _inputs_ok(q, v, q_d, v_d, a_d, int(cs[CS_NQ]), n):
+        return False
+    vector_space = cs[CS_VECTOR_SPACE] != 0.0
+    for i in range(n):
+        if vector_space:
+            w[Z1, i] = q[i] - q_d[i]
+        w[DZ1, i] = v[i] - v_d[i]
+    _symmetrise_upper(M_pin, wm[M_SYM])
+    return True
+
+
+@nb.njit(**_JIT)
+def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
+    """SPEC §2 from z1, ż1 in ``w`` and M in ``wm``: τ into ``w[TAU]``, then D̂ advanced.
+
+    τ = C q̇ + G − D̂ + M u (− d̂ with the NDO when ``cs[CS_OBSERVE]``), then
+    D̂ += h η M⁻¹ s (forward Euler of dD̂/dt = η M⁻ᵀ s; M = Mᵀ).
+    """
+    n = w.shape[1]
+    M = wm[M_SYM]
+    sat, observe = cs[CS_SAT] != 0.0, cs[CS_OBSERVE] != 0.0
+    z1, dz1, u, s = w[Z1], w[DZ1], w[U], w[S]
+    for i in range(n):
+        c1, k1, gamma = w[C1, i], w[K1, i], w[GAMMA, i]
+        z2 = dz1[i] + c1 * z1[i]
+        s[i] = k1 * z1[i] + z2
+        if sat:
+            sigma = min(max(s[i] / w[RHO, i], -1.0), 1.0)
+        else:
+            sigma = np.sign(s[i])
+        u[i] = (-k1 * (z2 - c1 * z1[i]) + a_d[i] - c1 * dz1[i] - gamma * s[i]
+                - w[DELTA, i] * gamma * sigma)
+    nle, mu, tau = w[NLE], w[TMP], w[TAU]
+    _matvec(C, v, nle)
+    _matvec(M, u, mu)
+    if observe:  # uses τ_{k−1}, still in w[TAU]
+        _ndo_update(v, M, C, G, tau, cs[CS_HAS_TAU] != 0.0, ov, om, os)
+    for i in range(n):
+        tau[i] = (nle[i] + G[i]) - w[D_HAT, i] + mu[i]
+        if observe:
+            tau[i] = tau[i] - ov[O_DHAT, i]
+    x = w[TMP]
+    _cholesky_solve(M, wm[CHOL], s, x)
+    dt = cs[CS_DT]
+    for i in range(n):
+        w[D_HAT, i] = w[D_HAT, i] + dt * w[ETA, i] * x[i]
+    cs[CS_HAS_TAU] = 1.0
+
+
+@nb.njit(**_JIT)
+def _smc_law(v, a_d, C, G, w, wm, cs):
+    """SPEC §4 from z1, ż1 in ``w``: τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G into ``w[TAU]``."""
+    n = w.shape[1]
+    M = wm[M_SYM]
+    z1, dz1, s, u = w[Z1], w[DZ1], w[S], w[U]
+    for i in range(n):
+        lam = w[C1, i] + w[K1, i]
+        s[i] = dz1[i] + lam * z1[i]
+        u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * np.sign(s[i])
+    nle, mu, tau = w[NLE], w[TMP], w[TAU]
+    _matvec(C, v, nle)
+    _matvec(M, u, mu)
+    for i in range(n):
+        tau[i] = mu[i] + (nle[i] + G[i])
+    cs[CS_HAS_TAU] = 1.0
+
+
+# The step kernels have fixed signatures: an input of another dtype or rank is a TypeError
+# (the controller then converts it) instead of a new compilation.
+@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat, _mat3,
+                  _vec), **_JIT)
+def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    """One whole adaptive backstepping SMC period from the measured state and reference.
+
+    Returns BAD_INPUT, touching no state, when an input has the wrong size or is not finite.
+    """
+    if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
+        return BAD_INPUT
+    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    return OK
+
+
+@nb.njit(**_JIT)
+def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
+    """:func:`_absmc_law` alone, for a subclass that calls the law with its own terms."""
+    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+
+
+@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec), **_JIT)
+def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs):
+    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`."""
+    if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
+        return BAD_INPUT
+    _smc_law(v, a_d, C, G, w, wm, cs)
+    return OK
+
+
+@nb.njit(**_JIT)
+def smc_law(v, a_d, C, G, w, wm, cs):
+    """:func:`_smc_law` alone, for a subclass that calls the law with its own terms."""
+    _smc_law(v, a_d, C, G, w, wm, cs)
+
+
+# ---------------------------------------------------------------------------- simulator
+@nb.njit(**_JIT)
+def rk4_stage(stage, h, q, v, a, r, velocity_bound):
+    """Advance classical RK4 on a vector space (q ⊕ dq = q + dq) past one stage's q̈ = ``a``.
+
+    The arithmetic is the plain formulas' (k1…k4 at t, t + h/2, t + h/2, t + h).
+    ``r`` rows: 0 q_s, 1 q̇_s (the state of the next stage), 2 q̇₂, 3 q̇₃, 4 a₁, 5 a₂, 6 a₃,
+    7 q_next, 8 q̇_next. After stage 3 (the last), rows 7 and 8 hold the step's result and
+    the return value says whether it is finite with every |q̇_i| ≤ ``velocity_bound``.
+    """
+    n = v.shape[0]
+    if stage == 0:
+        for i in range(n):
+            r[4, i] = a[i]
+            r[0, i] = q[i] + 0.5 * h * v[i]
+            r[1, i] = v[i] + 0.5 * h * a[i]
+            r[2, i] = r[1, i]
+    elif stage == 1:
+        for i in range(n):
+            r[5, i] = a[i]
+            r[0, i] = q[i] + 0.5 * h * r[2, i]
+            r[1, i] = v[i] + 0.5 * h * a[i]
+            r[3, i] = r[1, i]
+    elif stage == 2:
+        for i in range(n):
+            r[6, i] = a[i]
+            r[0, i] = q[i] + h * r[3, i]
+            r[1, i] = v[i] + h * a[i]
+    else:
+        ok = True
+        for i in range(n):
+            r[7, i] = q[i] + h / 6.0 * (v[i] + 2 * r[2, i] + 2 * r[3, i] + r[1, i])
+            r[8, i] = v[i] + h / 6.0 * (r[4, i] + 2 * r[5, i] + 2 * r[6, i] + a[i])
+            ok = ok and math.isfinite(r[7, i]) and abs(r[8, i]) <= velocity_bound
+        return ok
+    return True

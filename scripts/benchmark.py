@@ -1,0 +1,238 @@
+"""Benchmark one control step, one closed-loop step and a 10 s run (issue 5, SPEC §8).
+
+For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
+
+(a) the Pinocchio passes one ndo_absmc step needs (CRBA, Coriolis matrix, gravity), bare;
+(b) one full step of ndo_absmc (observer and adaptive law included), smc and absmc;
+(c) one closed-loop simulation period (controller plus the plant's RK4 substeps);
+(d) a 10 s run at 1 kHz end to end, as a real-time factor;
+
+with the ratios (b)/(a) and (c)/(the plant's ABA calls, bare), the plain NumPy step of
+tests/reference_impl.py when it is importable, numba's import and compile costs, and the
+UR5's M, C and G from roboticstoolbox-python when it is installed. Times are medians over
+many rounds after a warm-up; ratios are medians of per-round ratios, taken with both
+sides timed in the same round, since the machine is noisy.
+
+Usage::
+
+    python scripts/benchmark.py [--json benchmark.json] [--rounds 31]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import absmc
+from absmc.simulate import _RK4
+
+ROBOTS = ("paper", "ur5", "xarm7")
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _per_call(f, number: int) -> float:
+    return timeit.timeit(f, number=number) / number * 1e6
+
+
+def timed(f, rounds: int, number: int = 2000) -> float:
+    """Median µs per call of ``f`` over ``rounds`` rounds, after a warm-up."""
+    for _ in range(number // 2):
+        f()
+    return float(np.median([_per_call(f, number) for _ in range(rounds)]))
+
+
+def paired(f_ref, f, rounds: int, number: int = 2000) -> tuple[float, float]:
+    """(median µs of ``f``, median per-round ratio f / f_ref), both timed in each round."""
+    for _ in range(number // 2):
+        f_ref()
+        f()
+    ref, this = [], []
+    for _ in range(rounds):
+        ref.append(_per_call(f_ref, number))
+        this.append(_per_call(f, number))
+    return float(np.median(this)), float(np.median(np.array(this) / np.array(ref)))
+
+
+def _case(name: str):
+    """Robot, gains, reference, a state and a reference sample near it."""
+    robot = absmc.load_robot(name)
+    if name == "paper":
+        gains, reference = absmc.Gains.paper(), absmc.paper_reference()
+    else:
+        center = robot.q_home
+        reference = absmc.SinusoidReference(np.full(robot.nv, 0.2), 0.35 * np.pi,
+                                            center=center)
+        gains = absmc.Gains.for_robot(robot)  # SPEC §7's default rule
+    rng = np.random.default_rng(0)
+    q_d, v_d, a_d = reference(0.3)
+    q = q_d + rng.uniform(-0.05, 0.05, robot.nq)
+    v = v_d + rng.uniform(-0.1, 0.1, robot.nv)
+    return robot, gains, reference, (q, v, q_d, v_d, a_d)
+
+
+def _plain_step(name, robot, gains, sample):
+    """The plain NumPy step of tests/reference_impl.py, or ``None`` outside a checkout."""
+    sys.path.insert(0, str(REPO / "tests"))
+    try:
+        import reference_impl
+    except ImportError:
+        return None
+    finally:
+        sys.path.pop(0)
+    ctrl = reference_impl.Controller(name, robot, gains, 1e-3)
+    ctrl.reset()
+    return lambda: ctrl(*sample)
+
+
+def bench_robot(name: str, rounds: int) -> dict:
+    """Every number of the benchmark for one robot."""
+    robot, gains, reference, sample = _case(name)
+    q, v = sample[0], sample[1]
+    m, d = robot.model, robot.data
+    tau = np.zeros(robot.nv)
+
+    def pinocchio_calls():
+        pin.crba(m, d, q)
+        pin.computeCoriolisMatrix(m, d, q, v)
+        pin.computeGeneralizedGravity(m, d, q)
+
+    out = {"robot": name, "nq": robot.nq, "nv": robot.nv}
+    out["a_pinocchio_us"] = timed(pinocchio_calls, rounds)
+    out["aba_us"] = timed(lambda: pin.aba(m, d, q, v, tau), rounds)
+    for ctrl_name in absmc.CONTROLLERS:
+        ctrl = absmc.make_controller(ctrl_name, robot, gains)
+        ctrl.reset(q, v)
+        t, ratio = paired(pinocchio_calls, lambda c=ctrl: c(*sample), rounds)
+        out[f"b_{ctrl_name}_us"], out[f"b_{ctrl_name}_over_a"] = t, ratio
+        plain = _plain_step(ctrl_name, robot, gains, sample)
+        if plain is not None:
+            out[f"plain_{ctrl_name}_us"] = timed(plain, max(5, rounds // 3), number=500)
+    settings = {"lean": (None, 1)}
+    # the paper's disturbance; on other arms scaled by M_ii(home) / 3 kg m² as absmc track does
+    scale = 1.0 if name == "paper" else np.diag(robot.mass_matrix(robot.q_home)) / 3.0
+    settings["paper pattern"] = (absmc.paper_disturbance(0, robot.nv, scale=scale),
+                                 4 if name == "paper" else 2)
+    for label, (disturbance, substeps) in settings.items():
+        ctrl = absmc.make_controller("ndo_absmc", robot, gains)
+        ctrl.reset(q, v)
+        rk4 = _RK4(robot.copy(), disturbance, 1e3)
+        hs = 1e-3 / substeps
+
+        def period(c=ctrl, rk4=rk4, hs=hs, substeps=substeps):
+            tau = c(*sample)
+            for i in range(substeps):
+                rk4.step(q, v, tau, 0.3 + i * hs, hs)
+
+        plant_aba = 4 * substeps * out["aba_us"]
+        key = label.replace(" ", "_")
+        out[f"c_{key}_us"] = timed(period, rounds, number=300)
+        out[f"c_{key}_over_plant_aba"] = out[f"c_{key}_us"] / plant_aba
+        runs = []
+        for _ in range(3):
+            ctrl = absmc.make_controller("ndo_absmc", robot, gains)
+            t0 = time.perf_counter()
+            absmc.simulate(ctrl, reference, duration=10.0, disturbance=disturbance,
+                           substeps=substeps, q0=sample[0])
+            runs.append(time.perf_counter() - t0)
+        out[f"d_{key}_s"] = float(np.median(runs))
+        out[f"d_{key}_real_time_factor"] = 10.0 / out[f"d_{key}_s"]
+        out[f"{key}_substeps"] = substeps
+    return out
+
+
+def startup_costs() -> dict:
+    """``import absmc``, and the first controller with numba's cache warm and cold [s]."""
+    code = ("import time; t0 = time.perf_counter(); import absmc; t1 = time.perf_counter(); "
+            "absmc.NDOABSMC(absmc.load_robot('paper')); t2 = time.perf_counter(); "
+            "print(t1 - t0, t2 - t1)")
+
+    def run(env=None):
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, check=True)
+        return [float(x) for x in res.stdout.split()]
+
+    warm = [run() for _ in range(3)]
+    with tempfile.TemporaryDirectory() as cache:
+        cold = run({**os.environ, "NUMBA_CACHE_DIR": cache})
+    return {"import_absmc_s": float(np.median([w[0] for w in warm])),
+            "first_controller_warm_cache_s": float(np.median([w[1] for w in warm])),
+            "first_controller_cold_cache_s": cold[1]}
+
+
+def rtb_ur5(rounds: int) -> dict:
+    """The UR5's M, C, G from roboticstoolbox-python [µs], or a note why not."""
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        return {"skipped": "roboticstoolbox-python is not installed "
+                           "(pip install roboticstoolbox-python)"}
+    ur5 = rtb.models.DH.UR5()
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+    few = max(3, rounds // 6)
+    return {"model": "roboticstoolbox models.DH.UR5",
+            "inertia_us": timed(lambda: ur5.inertia(q), few, number=20),
+            "coriolis_us": timed(lambda: ur5.coriolis(q, v), few, number=5),
+            "gravload_us": timed(lambda: ur5.gravload(q), few, number=20)}
+
+
+def table(results: list[dict]) -> str:
+    """The README's Markdown table."""
+    rows = ["| robot | (a) Pinocchio [µs] | (b) ndo_absmc [µs] | (b)/(a) | smc, absmc [µs] "
+            "| plain ndo_absmc [µs] | (c) lean / pattern [µs] | (c)/plant ABA "
+            "| (d) 10 s run, real-time factor |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        plain = r.get("plain_ndo_absmc_us")
+        rows.append(
+            f"| {r['robot']} ({r['nv']} joints) | {r['a_pinocchio_us']:.1f} "
+            f"| {r['b_ndo_absmc_us']:.1f} | {r['b_ndo_absmc_over_a']:.2f} "
+            f"| {r['b_smc_us']:.1f}, {r['b_absmc_us']:.1f} "
+            f"| {'—' if plain is None else f'{plain:.0f}'} "
+            f"| {r['c_lean_us']:.1f} / {r['c_paper_pattern_us']:.0f} "
+            f"| {r['c_lean_over_plant_aba']:.2f} / {r['c_paper_pattern_over_plant_aba']:.2f} "
+            f"| {r['d_lean_real_time_factor']:.0f}× "
+            f"/ {r['d_paper_pattern_real_time_factor']:.1f}× |")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", default="benchmark.json", help="where to write the numbers")
+    parser.add_argument("--rounds", type=int, default=31, help="timing rounds per number")
+    args = parser.parse_args(argv)
+    results = []
+    for name in ROBOTS:
+        results.append(bench_robot(name, args.rounds))
+        print(json.dumps(results[-1], indent=1), flush=True)
+    startup = startup_costs()
+    rtb = rtb_ur5(args.rounds)
+    doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
+           "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb}
+    Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+    print()
+    print(table(results))
+    print()
+    print("lean: no disturbance, RK4 with 1 substep; pattern: the paper's disturbance, 4 "
+          "substeps on the paper arm and 2 on the others (as absmc paper / absmc track).")
+    print(f"startup [s]: {json.dumps(startup)}")
+    if "skipped" in rtb:
+        print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")
+    else:
+        print(f"roboticstoolbox-python UR5 [µs]: M {rtb['inertia_us']:.0f}, "
+              f"C {rtb['coriolis_us']:.0f}, G {rtb['gravload_us']:.0f}")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
