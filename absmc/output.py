@@ -6,9 +6,11 @@ file that looks complete but is not.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -71,9 +73,19 @@ def write_json(path: Path, obj) -> Path:
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write a compressed ``.npz`` atomically."""
+    """Write a compressed ``.npz`` atomically and reproducibly.
+
+    ``np.savez_compressed`` stamps each member with the current time, so two identical
+    runs would give different bytes; here every member gets the same fixed timestamp and
+    the file depends on the arrays alone. ``np.load`` reads it as usual.
+    """
     def write(p: Path):
-        with open(p, "wb") as f:
-            np.savez_compressed(f, **arrays)
+        with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, value in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.asanyarray(value), allow_pickle=False)
+                zf.writestr(info, buf.getvalue())
 
     return write_atomically(Path(path), write)

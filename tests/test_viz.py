@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import socket
 import subprocess
 import sys
@@ -17,9 +16,9 @@ import absmc
 viz = pytest.importorskip("absmc.viz")
 from absmc.viz import server as viz_server  # noqa: E402
 from absmc.viz.animation import frame_samples  # noqa: E402
+from absmc.viz.browser import find_chromium, screenshot  # noqa: E402
 
-CHROMIUM = shutil.which("chromium") or (
-    "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+CHROMIUM = find_chromium()
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +42,7 @@ def ur5():
 def ur5_run(ur5):
     centre = ur5.q_home + np.array([0.0, -1.2, 1.4, -1.5, -1.57, 0.0])
     reference = absmc.SinusoidReference(amplitude=0.2, omega=1.1, center=centre, robot=ur5)
-    # SMC: NDO-ABSMC and ABSMC with default gains diverge on the UR5's light wrist 3.
-    return absmc.simulate(absmc.SMC(ur5), reference, duration=2.0)
+    return absmc.simulate(absmc.NDOABSMC(ur5), reference, duration=2.0)
 
 
 def _messages(out, kind):
@@ -196,19 +194,9 @@ def test_no_display_prints_where_to_look(paper, paper_runs, monkeypatch, capsys,
 def _screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
     from PIL import Image
 
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-           "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           "--host-resolver-rules=MAP * ~NOTFOUND",  # nothing may come from the network
-           f"--user-data-dir={profile}", f"--screenshot={png}", "--window-size=800,600",
-           "--virtual-time-budget=2500", html.resolve().as_uri()]
-    for _attempt in range(2):  # headless Chromium now and then hangs on a loaded machine
-        try:
-            subprocess.run(cmd, capture_output=True, timeout=120, check=False)
-            break
-        except subprocess.TimeoutExpired:
-            continue
-    assert png.exists(), f"chromium wrote no screenshot of {html}"
+    # a generous virtual-time budget: software WebGL on a loaded 2-core machine is slow
+    assert screenshot(html, png, profile=profile, budget_ms=6000), \
+        f"chromium wrote no screenshot of {html}"
     return np.asarray(Image.open(png).convert("RGB"), dtype=int)
 
 
