@@ -34,6 +34,8 @@ def first_joints(results: dict[str, SimulationResult], n: int) -> dict[str, Simu
             continue
         cut = {k: getattr(r, k)[:, :n] for k in ("v", "v_ref", "a_ref", "z1", "tau",
                                                    "tau_applied", "d", "d_hat", "D_hat")}
+        if r.d_lumped is not None:
+            cut["d_lumped"] = r.d_lumped[:, :n]
         out[name] = dataclasses.replace(r, joint_names=r.joint_names[:n], **cut)
     return out
 
@@ -121,12 +123,13 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
     fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 5.5), sharex=True, squeeze=False)
     for j in range(nv):
         ax, ax_e = axes[0, j], axes[1, j]
-        ax.plot(result.t, result.d[:, j], "k", lw=1.2, label="true d")
+        ax.plot(result.t, result.observed_d[:, j], "k", lw=1.2, label="true d")
         ax.plot(result.t, result.d_hat[:, j], color=COLOURS.get(result.controller, "tab:blue"),
                 lw=1, ls="--", label="estimate d̂")
         ax.set_ylabel(f"d{j + 1} [N·m]")
         ax.set_title(f"joint {j + 1}")
-        ax_e.plot(result.t, result.d[:, j] - result.d_hat[:, j], color="tab:red", lw=0.8)
+        ax_e.plot(result.t, result.observed_d[:, j] - result.d_hat[:, j], color="tab:red",
+                  lw=0.8)
         ax_e.set_ylabel(f"d{j + 1} − d̂{j + 1} [N·m]")
         ax_e.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=8)

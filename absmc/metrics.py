@@ -7,7 +7,9 @@
   r = τ − (τ smoothed by a centred 50 ms moving average), amplitude = (max r − min r)/2;
 - torque variation: Σ|τ_{k+1} − τ_k| / duration over the steady window;
 - steady RMS error of z1 over the steady window; max |τ| over the whole run;
-- observer RMS error of d − d̂ over the steady window, and relative to the RMS of d.
+- observer RMS error of d − d̂ over the steady window, and relative to the RMS of d;
+  d is the lumped disturbance the controller's model sees (injected disturbance plus
+  model error and saturation, :attr:`SimulationResult.observed_d`).
 """
 
 from __future__ import annotations
@@ -163,8 +165,9 @@ def compute_metrics(result: SimulationResult, position_amplitude=None,
     tv, okv = settling_time(t, result.dz1, vel_tol)
     mask = steady_mask(t)
     has_observer = not np.all(np.isnan(result.d_hat))
-    obs_rms = rms((result.d - result.d_hat)[mask]) if has_observer else None
-    d_rms = rms(result.d[mask])
+    d = result.observed_d
+    obs_rms = rms((d - result.d_hat)[mask]) if has_observer else None
+    d_rms = rms(d[mask])
     obs_rel = None
     if obs_rms is not None:
         obs_rel = [float(a / b) if b > 0 else None for a, b in zip(obs_rms, d_rms, strict=True)]

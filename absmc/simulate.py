@@ -44,11 +44,15 @@ class SimulationResult:
         z1: Position error q ⊖ q_d (N+1, nv).
         tau: Commanded torque (N+1, nv) in [N·m].
         tau_applied: Torque the plant received after saturation (N+1, nv).
-        d: True disturbance at the samples (N+1, nv) in [N·m].
+        d: The disturbance injected into the plant at the samples (N+1, nv) in [N·m].
         d_hat: Observer estimate d̂ (N+1, nv), NaN without an observer.
         D_hat: Adaptive estimate D̂ (N+1, nv), NaN without adaptation.
         torque_limit_violations: Samples at which some |τ_i| exceeded its limit.
         info: Free-form run facts (observer condition, options).
+        d_lumped: What an observer on the controller's model should estimate,
+            M_c q̈ + C_c q̇ + G_c − τ (SPEC §1's lumped d: injected disturbance, model
+            error and saturation), when the plant differs from the controller's model or
+            τ was saturated; ``None`` when it equals ``d``.
     """
 
     controller: str
@@ -69,6 +73,7 @@ class SimulationResult:
     D_hat: np.ndarray
     torque_limit_violations: int = 0
     info: dict = field(default_factory=dict)
+    d_lumped: np.ndarray | None = None
 
     ARRAYS = ("t", "q", "v", "q_ref", "v_ref", "a_ref", "z1", "tau", "tau_applied", "d",
               "d_hat", "D_hat")
@@ -83,9 +88,17 @@ class SimulationResult:
         """Run length in [s]."""
         return float(self.t[-1] - self.t[0])
 
+    @property
+    def observed_d(self) -> np.ndarray:
+        """The disturbance d̂ is to be compared with: ``d_lumped``, else ``d``."""
+        return self.d if self.d_lumped is None else self.d_lumped
+
     def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
         """The named arrays, keys prefixed (for ``np.savez``)."""
-        return {prefix + name: getattr(self, name) for name in self.ARRAYS}
+        out = {prefix + name: getattr(self, name) for name in self.ARRAYS}
+        if self.d_lumped is not None:
+            out[prefix + "d_lumped"] = self.d_lumped
+        return out
 
 
 class _RK4:
@@ -199,6 +212,7 @@ def simulate(
     if int(substeps) < 1:
         raise ConfigurationError(f"substeps = {substeps!r} must be ≥ 1")
     model = controller.robot
+    mismatch = plant is not None
     plant = model.copy() if plant is None else plant
     if (plant.nq, plant.nv) != (model.nq, model.nv):
         raise ShapeError(f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model "
@@ -258,6 +272,9 @@ def simulate(
     else:
         rec["z1"] = np.array([model.difference(qd, qk)
                               for qd, qk in zip(rec["q_ref"], rec["q"], strict=True)])
+    d_lumped = None
+    if mismatch or violations:
+        d_lumped = _lumped_disturbance(model, plant, rec)
     info = {}
     observer = getattr(controller, "observer", None)
     if observer is not None and hasattr(observer, "check_condition"):
@@ -271,8 +288,22 @@ def simulate(
         t=t_rec,
         torque_limit_violations=violations,
         info=info,
+        d_lumped=d_lumped,
         **rec,
     )
+
+
+def _lumped_disturbance(model: Robot, plant: Robot, rec: dict) -> np.ndarray:
+    """M_c(q) q̈ + C_c q̇ + G_c − τ at each sample, q̈ from the plant (SPEC §1's lumped d).
+
+    Evaluated once after the run, off the control loop.
+    """
+    out = np.empty_like(rec["d"])
+    for k in range(len(out)):
+        q, v = rec["q"][k], rec["v"][k]
+        a = plant.forward_dynamics(q, v, rec["tau_applied"][k] + rec["d"][k])
+        out[k] = model.mass_matrix(q) @ a + model.nonlinear_effects(q, v) - rec["tau"][k]
+    return out
 
 
 def _torque_limit(plant: Robot, torque_limit) -> np.ndarray | None:
