@@ -158,6 +158,7 @@ def _load(args):
 def _cmd_track(args) -> int:
     from absmc.gains import Gains
     from absmc.output import prepare_out_dir
+    from absmc.sensors import Sensor
     from absmc.track import (
         TrackScenario,
         observer_gain_summary,
@@ -175,9 +176,13 @@ def _cmd_track(args) -> int:
         gains = Gains.for_robot(robot)
         if args.gains:
             gains = Gains.parse(args.gains, gains)
+        sensor = Sensor(q_noise_std=args.q_noise, v_noise_std=args.v_noise,
+                        encoder_counts=args.encoder_counts, delay_steps=args.delay,
+                        seed=args.seed + 1)
         scenario = TrackScenario(duration=args.duration, dt=args.dt, payload_kg=args.payload,
                                  seed=args.seed, controllers=controllers, gains=gains,
-                                 torque_limit=not args.no_torque_limit)
+                                 torque_limit=not args.no_torque_limit,
+                                 mass_error=args.mass_error / 100.0, sensor=sensor)
         out = args.out or DEFAULT_OUT / f"track-{robot.name}"
         prepare_out_dir(out)
         print(f"absmc track {robot.name}: {robot.nv} controlled joints "
@@ -261,6 +266,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
     p.add_argument("--no-torque-limit", action="store_true",
                    help="do not saturate at the URDF effort limits")
+    p.add_argument("--mass-error", type=_non_negative_float, default=0.0, metavar="PCT",
+                   help="plant bodies' mass and inertia scaled by seeded factors within "
+                        "±PCT %% of the model's")
+    p.add_argument("--q-noise", type=_non_negative_float, default=0.0, metavar="RAD",
+                   help="std of the position measurement noise [rad]")
+    p.add_argument("--v-noise", type=_non_negative_float, default=0.0, metavar="RAD_S",
+                   help="std of the velocity measurement noise [rad/s]")
+    p.add_argument("--encoder-counts", type=int, default=0,
+                   help="encoder counts per revolution (0: no quantisation)")
+    p.add_argument("--delay", type=int, default=0, metavar="STEPS",
+                   help="measurement delay in control periods")
     _viz_arguments(p)
     p.set_defaults(func=_cmd_track)
 

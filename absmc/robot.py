@@ -254,6 +254,32 @@ class Robot:
                      visual_model=self.visual_model, q_home=self.q_home,
                      package_dirs=self.package_dirs, locked_joints=self.locked_joints)
 
+    def perturbed(self, fraction: float, seed: int = 0) -> Robot:
+        """A copy whose every body has mass and inertia scaled by a seeded factor.
+
+        Each body's spatial inertia (mass, rotational inertia about its centre of mass;
+        the centre itself is kept) is multiplied by a factor drawn uniformly from
+        [1 − fraction, 1 + fraction]: the "real robot" for a model-error study.
+
+        Args:
+            fraction: Relative spread X of the factors, 0 ≤ X < 1.
+            seed: Seed of the draw.
+
+        Raises:
+            ConfigurationError: ``fraction`` outside [0, 1).
+        """
+        if not (np.isfinite(fraction) and 0 <= fraction < 1):
+            raise ConfigurationError(f"perturbation fraction = {fraction!r} must be in [0, 1)")
+        model = self.model.copy()
+        factors = np.random.default_rng(seed).uniform(1 - fraction, 1 + fraction,
+                                                      model.njoints - 1)
+        for i, f in enumerate(factors, start=1):
+            body = model.inertias[i]
+            model.inertias[i] = pin.Inertia(f * body.mass, body.lever, f * body.inertia)
+        return Robot(model, name=f"{self.name}±{100 * fraction:g}%", urdf=self.urdf,
+                     visual_model=self.visual_model, q_home=self.q_home,
+                     package_dirs=self.package_dirs, locked_joints=self.locked_joints)
+
     # ------------------------------------------------------------------ sizes & limits
     @property
     def nq(self) -> int:

@@ -24,6 +24,7 @@ from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, ShapeError
 from absmc.references import Reference
 from absmc.robot import Robot
+from absmc.sensors import Sensor
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ def simulate(
     substeps: int = 4,
     torque_limit: bool | np.ndarray = False,
     velocity_bound: float = 1e3,
+    sensor: Sensor | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
     """Run ``controller`` in closed loop on ``plant`` tracking ``reference``.
@@ -195,6 +197,8 @@ def simulate(
         torque_limit: ``True`` saturates τ at the plant's effort limits, an (nv,) array
             at those limits [N·m], ``False`` not at all.
         velocity_bound: |q̇_i| above this [rad/s] counts as divergence.
+        sensor: What the controller measures (noise, encoder counts, delay); the exact
+            state by default. The result records the plant's true state.
         progress: Called with the fraction done, about every 1 %.
 
     Returns:
@@ -223,6 +227,7 @@ def simulate(
     q_d, v_d, a_d = reference(0.0)
     q = model.check_q(q_d if q0 is None else q0, "q0").copy()
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
+    stream = None if sensor is None or sensor.ideal else sensor.stream(model)
     controller.reset(q, v)
 
     rows = n_steps + 1
@@ -239,7 +244,10 @@ def simulate(
     for k in range(rows):
         t = t_rec[k]
         q_d, v_d, a_d = reference(t)
-        tau = controller(q, v, q_d, v_d, a_d)
+        if stream is None:
+            tau = controller(q, v, q_d, v_d, a_d)
+        else:
+            tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])

@@ -8,9 +8,10 @@ to each joint's inertia, with torque saturation at the URDF effort limits.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from absmc.metrics import Metrics, compute_metrics
 from absmc.output import prepare_out_dir, write_atomically, write_json, write_npz, write_text
 from absmc.references import SinusoidReference
 from absmc.robot import Robot
+from absmc.sensors import IDEAL, Sensor
 from absmc.simulate import SimulationResult, simulate
 
 OMEGA = 0.35 * np.pi
@@ -71,6 +73,9 @@ class TrackScenario:
         controllers: Short names of the controllers to compare.
         gains: Gains; :meth:`Gains.for_robot` when ``None``.
         torque_limit: Saturate τ at the URDF effort limits.
+        mass_error: Each plant body's mass and inertia scaled by a factor from
+            [1 − X, 1 + X], drawn from ``seed`` (:meth:`Robot.perturbed`); 0: none.
+        sensor: What the controller measures (:class:`~absmc.sensors.Sensor`).
     """
 
     duration: float = 10.0
@@ -81,7 +86,8 @@ class TrackScenario:
     controllers: tuple[str, ...] = ("ndo_absmc", "absmc")
     gains: Gains | None = None
     torque_limit: bool = True
-    extra: dict = field(default_factory=dict)
+    mass_error: float = 0.0
+    sensor: Sensor = IDEAL
 
     def __post_init__(self):
         unknown = [c for c in self.controllers if c not in CONTROLLERS]
@@ -94,6 +100,9 @@ class TrackScenario:
             raise ConfigurationError(f"dt = {self.dt!r} must be > 0 and at most the duration")
         if not (np.isfinite(self.payload_kg) and self.payload_kg >= 0):
             raise ConfigurationError(f"payload = {self.payload_kg!r} must be ≥ 0 [kg]")
+        if not (np.isfinite(self.mass_error) and 0 <= self.mass_error < 1):
+            raise ConfigurationError(
+                f"mass error = {100 * self.mass_error:g} % must be in [0, 100) %")
 
 
 def _joint_slices(robot: Robot):
@@ -179,7 +188,9 @@ def run_track(robot: Robot, scenario: TrackScenario,
     """
     setup = track_setup(robot, scenario.seed, scenario.duration)
     gains = scenario.gains or Gains.for_robot(robot)
-    plant = robot.with_payload(scenario.payload_kg) if scenario.payload_kg > 0 else None
+    plant = robot.perturbed(scenario.mass_error, scenario.seed) if scenario.mass_error else None
+    if scenario.payload_kg > 0:
+        plant = (plant or robot).with_payload(scenario.payload_kg)
     free = unlimited_effort_joints(robot)
     if scenario.torque_limit and free:
         warnings.warn(f"effort limits of {len(free)} joint(s) ({', '.join(free[:4])}"
@@ -199,7 +210,8 @@ def run_track(robot: Robot, scenario: TrackScenario,
         results[name] = simulate(ctrl, setup.reference, duration=scenario.duration,
                                  disturbance=setup.disturbance, q0=setup.q0, plant=plant,
                                  substeps=scenario.substeps,
-                                 torque_limit=scenario.torque_limit, progress=report)
+                                 torque_limit=scenario.torque_limit, sensor=scenario.sensor,
+                                 progress=report)
     return setup, gains, results
 
 
@@ -288,6 +300,7 @@ def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenar
             "duration_s": scenario.duration, "control_period_s": scenario.dt,
             "substeps": scenario.substeps, "payload_kg": scenario.payload_kg,
             "seed": scenario.seed, "torque_limit": scenario.torque_limit,
+            "mass_error": scenario.mass_error, "sensor": dataclasses.asdict(scenario.sensor),
             "reference": "per-joint q_d = home ⊕ A sin(0.35 π t)",
             "amplitude": setup.amplitude.tolist(), "q0": setup.q0.tolist(),
             "center": setup.reference.center.tolist(),

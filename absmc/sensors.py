@@ -1,0 +1,97 @@
+"""What the controller measures: sensor noise, encoder quantisation and delay.
+
+The default (:data:`IDEAL`) is the paper's clean case: the controller reads the plant's
+exact state at each sample. A :class:`Sensor` adds, in this order, position quantisation
+to encoder counts, seeded Gaussian noise on q and q̇, and a delay of whole control periods.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from absmc.errors import ConfigurationError
+from absmc.robot import Robot
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A joint sensor model; every random draw comes from ``seed``.
+
+    Attributes:
+        q_noise_std: Standard deviation of the noise on each position [rad] or [m].
+        v_noise_std: Standard deviation of the noise on each velocity [rad/s] or [m/s].
+        encoder_counts: Counts per revolution of revolute joints (0: no quantisation);
+            positions are rounded to multiples of 2π / counts. Prismatic and continuous
+            joints are not quantised.
+        delay_steps: Whole control periods between sampling and the controller seeing it.
+        seed: Seed of the noise.
+    """
+
+    q_noise_std: float = 0.0
+    v_noise_std: float = 0.0
+    encoder_counts: int = 0
+    delay_steps: int = 0
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("q_noise_std", "v_noise_std"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigurationError(f"sensor {name} = {value!r} must be a finite number ≥ 0")
+        if int(self.encoder_counts) != self.encoder_counts or self.encoder_counts < 0:
+            raise ConfigurationError(f"encoder_counts = {self.encoder_counts!r} must be a "
+                                     "whole number ≥ 0")
+        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
+            raise ConfigurationError(f"delay_steps = {self.delay_steps!r} must be a whole "
+                                     "number ≥ 0")
+
+    @property
+    def ideal(self) -> bool:
+        """Whether the controller reads the exact state."""
+        return not (self.q_noise_std or self.v_noise_std or self.encoder_counts
+                    or self.delay_steps)
+
+    def stream(self, robot: Robot) -> SensorStream:
+        """A fresh measurement stream for one run on ``robot``."""
+        return SensorStream(self, robot)
+
+
+#: Pinocchio joint types quantised as revolute encoders (one angle coordinate).
+REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
+
+#: The paper's clean case.
+IDEAL = Sensor()
+
+
+class SensorStream:
+    """The measurements of one run, in order; keeps the noise generator and the delay line."""
+
+    def __init__(self, sensor: Sensor, robot: Robot):
+        self.sensor = sensor
+        self.robot = robot
+        self._rng = np.random.default_rng(sensor.seed)
+        self._line: deque = deque()
+        m = robot.model
+        self._quantised = np.array([m.joints[i].idx_q for i in range(1, m.njoints)
+                                    if m.joints[i].shortname() in REVOLUTE], dtype=int)
+
+    def measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The (q, q̇) the controller sees at this sample, given the plant's true state."""
+        s = self.sensor
+        q_m, v_m = q.copy(), v.copy()
+        if s.encoder_counts and self._quantised.size:
+            res = 2 * np.pi / s.encoder_counts
+            q_m[self._quantised] = np.round(q_m[self._quantised] / res) * res
+        if s.q_noise_std:
+            q_m = self.robot.integrate(q_m, self._rng.normal(0.0, s.q_noise_std, v.size))
+        if s.v_noise_std:
+            v_m = v_m + self._rng.normal(0.0, s.v_noise_std, v.size)
+        if not s.delay_steps:
+            return q_m, v_m
+        self._line.append((q_m, v_m))
+        if len(self._line) > s.delay_steps:
+            return self._line.popleft()
+        return self._line[0]  # before the line fills: the oldest sample there is
