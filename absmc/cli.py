@@ -80,19 +80,28 @@ def _non_negative_float(text: str) -> float:
 
 def _cmd_paper(args) -> int:
     from absmc.output import prepare_out_dir
-    from absmc.paper import PaperScenario, comparison_table, run_paper, write_paper_outputs
+    from absmc.paper import (
+        GMO_CONTROLLER,
+        PAPER_CONTROLLERS,
+        PaperScenario,
+        comparison_table,
+        run_paper,
+        write_paper_outputs,
+    )
 
     out = args.out or DEFAULT_OUT / "paper"
     if args.dt > args.duration:
         raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
     scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed)
+    controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
     prepare_out_dir(out)  # fail before the runs, not after
-    print(f"absmc paper: 3 controllers on the paper's 2-link arm, {scenario.duration:g} s at "
-          f"{1 / scenario.dt:g} Hz, seed {scenario.seed}", file=sys.stderr)
+    print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
+          f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}",
+          file=sys.stderr)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        results = run_paper(scenario, progress=Progress())
+        results = run_paper(scenario, controllers, progress=Progress())
     _print_warnings(caught)
     paths = write_paper_outputs(out, scenario, results)
     from absmc.robot import Robot
@@ -209,6 +218,46 @@ def _cmd_track(args) -> int:
     return 0
 
 
+def _cmd_montecarlo(args) -> int:
+    from absmc.montecarlo import (
+        MonteCarloConfig,
+        percentiles,
+        run_sweep,
+        summary_table,
+        write_outputs,
+    )
+    from absmc.output import prepare_out_dir
+
+    controllers = tuple(c.strip() for c in args.controller.split(","))
+    config = MonteCarloConfig(robot=str(args.robot), trials=args.n, seed=args.seed,
+                              duration=args.duration, mass_error=args.mass_error / 100.0,
+                              q_noise_std=args.q_noise, v_noise_std=args.v_noise,
+                              controllers=controllers)
+    from absmc.track import TrackScenario
+
+    TrackScenario(duration=config.duration, controllers=controllers,
+                  mass_error=config.mass_error)  # validate before starting a cluster
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _load(args)  # a bad robot fails here, in one line, not in every worker
+    _print_warnings(caught)
+    out = args.out or DEFAULT_OUT / f"montecarlo-{Path(str(args.robot)).stem}"
+    prepare_out_dir(out)
+    where = args.scheduler or f"a local Dask cluster of {args.workers} processes"
+    print(f"absmc montecarlo {args.robot}: {config.trials} trials × {len(controllers)} "
+          f"controllers, {config.duration:g} s each, on {where}", file=sys.stderr)
+    t0 = time.perf_counter()
+    rows = run_sweep(config, scheduler=args.scheduler, workers=args.workers,
+                     progress=Progress())
+    paths = write_outputs(Path(out), config, rows)
+    sys.stderr.flush()
+    print()
+    print(summary_table(percentiles(rows, controllers)))
+    print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
+          f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    return 0
+
+
 def _cmd_info(args) -> int:
     from absmc.info import robot_info
 
@@ -244,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
     p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
+    p.add_argument("--momentum-observer", action="store_true",
+                   help="add a fourth run, ndo_absmc_gmo: NDO + ABSMC with the generalised "
+                        "momentum observer instead of the NDO (K_O = rate of the NDO's "
+                        "slowest mode; not in the paper)")
     _viz_arguments(p)
     p.set_defaults(func=_cmd_paper)
 
@@ -279,6 +332,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measurement delay in control periods")
     _viz_arguments(p)
     p.set_defaults(func=_cmd_track)
+
+    p = sub.add_parser("montecarlo", help="seeded trials of model error, noise and disturbance",
+                       description="N seeded trials (plant mass/inertia error, sensor noise, "
+                       "random disturbance) per controller, on a Dask cluster (local by "
+                       "default); percentiles table, trials.csv and a box plot.")
+    _robot_arguments(p)
+    p.add_argument("-n", type=int, default=20, help="number of trials")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/montecarlo-ROBOT)")
+    p.add_argument("--duration", type=_positive_float, default=5.0, help="trial length [s]")
+    p.add_argument("--seed", type=int, default=0, help="seed of trial 0 (trial i: seed + i)")
+    p.add_argument("--mass-error", type=_non_negative_float, default=10.0, metavar="PCT",
+                   help="plant mass/inertia spread [%%] (default 10)")
+    p.add_argument("--q-noise", type=_non_negative_float, default=1e-5, metavar="RAD",
+                   help="position noise std [rad]")
+    p.add_argument("--v-noise", type=_non_negative_float, default=1e-4, metavar="RAD_S",
+                   help="velocity noise std [rad/s]")
+    p.add_argument("--controller", default="ndo_absmc,absmc", help="controllers, comma-separated")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: a LocalCluster here)")
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    p.set_defaults(func=_cmd_montecarlo)
 
     p = sub.add_parser("info", help="joints, limits, masses and default gains of a robot")
     _robot_arguments(p)
