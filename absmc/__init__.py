@@ -37,6 +37,7 @@ from absmc.errors import (
 from absmc.gains import Gains
 from absmc.observers import (
     DisturbanceObserver,
+    MomentumObserver,
     NonlinearDisturbanceObserver,
     ObserverConditionWarning,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "FunctionReference",
     "Gains",
     "GainsError",
+    "MomentumObserver",
     "NonFiniteError",
     "NonlinearDisturbanceObserver",
     "ObserverConditionWarning",

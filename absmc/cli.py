@@ -51,10 +51,10 @@ class Progress:
         end = "\n" if pct == 100 else ""
         prefix = "\r" if self.tty else ""
         if not self.tty and pct == 0:
-            self.stream.write(f"  {name:<10s} running ...\n")
+            self.stream.write(f"  {name:<13s} running ...\n")
             self.stream.flush()
             return
-        self.stream.write(f"{prefix}  {name:<10s} [{bar}] {pct:3d}%  {elapsed:5.1f} s{end}")
+        self.stream.write(f"{prefix}  {name:<13s} [{bar}] {pct:3d}%  {elapsed:5.1f} s{end}")
         self.stream.flush()
 
 

@@ -16,7 +16,8 @@ from absmc.simulate import SimulationResult
 COLOURS = {"smc": "tab:orange", "absmc": "tab:green", "ndo_absmc": "tab:blue",
            "ndo_absmc_gmo": "tab:purple"}
 LABELS = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
-          "ndo_absmc": "NDO + adaptive backstepping SMC"}
+          "ndo_absmc": "NDO + adaptive backstepping SMC",
+          "ndo_absmc_gmo": "momentum observer + adaptive backstepping SMC"}
 
 
 #: Figures show at most this many joints (the rest are in run.npz).

@@ -1,7 +1,9 @@
 """The paper's simulation study (paper §4, SPEC §5): three controllers on the 2-link arm.
 
 :func:`run_paper` runs the comparison; :func:`write_paper_outputs` writes metrics.json,
-comparison.md, the figures and run.npz.
+comparison.md, the figures and run.npz. A fourth run, :data:`GMO_CONTROLLER` (NDO + ABSMC
+with the NDO replaced by the generalised momentum observer, SPEC §3), can be added
+(``absmc paper --momentum-observer``); the paper has no numbers for it.
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from absmc import figures
-from absmc.controllers import make_controller
+from absmc.controllers import NDOABSMC, Controller, make_controller
 from absmc.disturbances import paper_disturbance
 from absmc.gains import Gains
 from absmc.metrics import Metrics, compute_metrics
+from absmc.observers.momentum import MomentumObserver
+from absmc.observers.ndo import lower_triangular_ones
 from absmc.output import prepare_out_dir, write_atomically, write_json, write_npz, write_text
 from absmc.references import paper_reference
 from absmc.robot import Robot
@@ -24,6 +28,10 @@ from absmc.simulate import SimulationResult, simulate
 
 #: The three methods of the paper's comparison, in its order.
 PAPER_CONTROLLERS = ("smc", "absmc", "ndo_absmc")
+
+#: The optional fourth run: NDO + ABSMC with the generalised momentum observer instead of
+#: the NDO (not in the paper; no entry in :data:`PAPER_REPORTED`).
+GMO_CONTROLLER = "ndo_absmc_gmo"
 
 #: What the paper reports (its §4 text; SPEC §5), per joint.
 PAPER_REPORTED = {
@@ -36,7 +44,8 @@ PAPER_REPORTED = {
 }
 
 METHOD_NAMES = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
-                "ndo_absmc": "NDO + adaptive backstepping SMC"}
+                "ndo_absmc": "NDO + adaptive backstepping SMC",
+                GMO_CONTROLLER: "momentum observer + adaptive backstepping SMC"}
 
 
 @dataclass(frozen=True)
@@ -76,6 +85,65 @@ class PaperScenario:
         }
 
 
+def momentum_observer_gain(robot: Robot, eps: float, dt: float, samples: int = 400) -> float:
+    """K_O [1/s] of the momentum-observer run: the rate of the NDO's slowest mode.
+
+    The discrete NDO (SPEC §3) maps its error by (I + hL)⁻¹ per period, L = ε X M⁻¹(q):
+    a mode with eigenvalue λ of L shrinks by 1/|1 + hλ| per period, i.e. at the rate
+    ln|1 + hλ|/h ≈ λ. The momentum observer shrinks every joint's error by e^{−h K_O}
+    per period. K_O is set to the slowest NDO rate over the paper's reference (``samples``
+    poses over one period of q_d, eigenvalues of L at each),
+
+    .. math::  K_O = \\min_{q = q_d(t)} \\min_{λ ∈ \\mathrm{eig}(εXM^{-1}(q))} \\ln|1 + hλ|/h,
+
+    so no joint of the momentum observer converges more slowly than the NDO's slowest
+    mode, and the slowest modes of the two observers match. The NDO's other modes are
+    faster (on the paper arm, ε = 80: λ ≈ 21.4 and 299 1/s at q2 = 0, 21.6 and 285 1/s at
+    |q2| = 0.2 rad), which gives K_O ≈ 21.2 1/s at 1 kHz.
+
+    Args:
+        robot: The arm (the paper's 2-link arm in the paper run).
+        eps: The NDO's gain ε [kg·m²/s].
+        dt: Control period h [s].
+        samples: Reference poses sampled over one period.
+    """
+    ref = paper_reference()
+    period = 2 * np.pi / float(np.min(ref.omega))
+    X = lower_triangular_ones(robot.nv)
+    rates = []
+    for t in np.linspace(0.0, period, samples, endpoint=False):
+        lam = np.linalg.eigvals(eps * X @ robot.inverse_mass_matrix(ref(t)[0]))
+        rates.append(np.min(np.log(np.abs(1.0 + dt * lam))) / dt)
+    return float(min(rates))
+
+
+def scenario_momentum_gain(scenario: PaperScenario) -> float:
+    """K_O [1/s] of the momentum-observer run on ``scenario`` (:func:`momentum_observer_gain`)."""
+    return momentum_observer_gain(Robot.paper(), scenario.gains.eps, scenario.dt)
+
+
+def paper_controller(name: str, robot: Robot, scenario: PaperScenario) -> Controller:
+    """A controller of the paper run by its short name, with the scenario's gains and period.
+
+    Args:
+        name: One of :data:`PAPER_CONTROLLERS`, or :data:`GMO_CONTROLLER`: NDO + ABSMC
+            with a :class:`MomentumObserver` whose K_O is :func:`scenario_momentum_gain`;
+            its ``name`` is set to :data:`GMO_CONTROLLER` so its results are labelled
+            apart from the NDO's.
+        robot: The controller's model.
+        scenario: The scenario.
+
+    Raises:
+        ConfigurationError: Unknown name.
+    """
+    if name != GMO_CONTROLLER:
+        return make_controller(name, robot, scenario.gains, scenario.dt)
+    observer = MomentumObserver(scenario_momentum_gain(scenario), scenario.dt)
+    ctrl = NDOABSMC(robot, scenario.gains, scenario.dt, observer=observer)
+    ctrl.name = GMO_CONTROLLER
+    return ctrl
+
+
 def run_paper(scenario: PaperScenario | None = None,
               controllers: tuple[str, ...] = PAPER_CONTROLLERS,
               progress: Callable[[str, float], None] | None = None
@@ -84,14 +152,15 @@ def run_paper(scenario: PaperScenario | None = None,
 
     Args:
         scenario: The scenario; the paper's by default.
-        controllers: Short names of the controllers to run.
+        controllers: Short names of the controllers to run; :data:`GMO_CONTROLLER` adds
+            the momentum-observer variant (:func:`paper_controller`).
         progress: Called with (controller name, fraction done).
     """
     sc = scenario or PaperScenario()
     robot = Robot.paper()
     results = {}
     for name in controllers:
-        ctrl = make_controller(name, robot, sc.gains, sc.dt)
+        ctrl = paper_controller(name, robot, sc)
         report = None if progress is None else (lambda f, n=name: progress(n, f))
         results[name] = simulate(
             ctrl, paper_reference(), duration=sc.duration,
@@ -116,6 +185,15 @@ def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResul
         entry.update(m.to_dict())
         entry["paper_reported"] = PAPER_REPORTED.get(name)
         entry["observer_condition_held"] = results[name].info.get("observer_condition_held")
+        if name == GMO_CONTROLLER:
+            k_o = scenario_momentum_gain(scenario)
+            entry["observer"] = {
+                "type": "generalised momentum observer, exact discrete form (SPEC §3); "
+                        "replaces the NDO, so gains.eps is not used by this run",
+                "K_O_per_s": [k_o] * len(m.settling_time_s),
+                "K_O_rule": "rate of the NDO's slowest mode along the reference: min over "
+                            "q_d(t) and eig(eps X M^-1) of ln|1 + h lambda| / h",
+            }
         controllers[name] = entry
     return {"scenario": scenario.to_dict(), "controllers": controllers}
 
@@ -139,13 +217,19 @@ def comparison_table(metrics: dict[str, Metrics]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, m in metrics.items():
-        p = PAPER_REPORTED[name]
+        p = PAPER_REPORTED.get(name)
         obs = ("—" if m.observer_relative_rms_error is None
                else _pair([100 * x for x in m.observer_relative_rms_error], "{:.1f} %"))
+        if p is None:  # not in the paper
+            paper_q = paper_v = paper_chat = "—"
+        else:
+            paper_q = _pair(p["settling_time_s"], "{:.1f}")
+            paper_v = _pair(p["velocity_settling_time_s"], "{:.1f}")
+            paper_chat = f"±{_pair(p['chatter_amplitude_Nm'])}"
         rows.append(
-            f"| {METHOD_NAMES[name]} | {_pair(p['settling_time_s'], '{:.1f}')} | "
-            f"{_settle_cell(m, False)} | {_pair(p['velocity_settling_time_s'], '{:.1f}')} | "
-            f"{_settle_cell(m, True)} | ±{_pair(p['chatter_amplitude_Nm'])} | "
+            f"| {METHOD_NAMES.get(name, name)} | {paper_q} | "
+            f"{_settle_cell(m, False)} | {paper_v} | "
+            f"{_settle_cell(m, True)} | {paper_chat} | "
             f"±{_pair(m.chatter_amplitude_Nm, '{:.3g}')} | {_pair(m.rms_error_rad, '{:.1e}')} | "
             f"{_pair(m.max_abs_torque_Nm, '{:.1f}')} | {obs} |"
         )
@@ -172,8 +256,11 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
     K = np.atleast_1d(np.asarray(g.delta) * np.asarray(g.gamma))
     notes = []
     for name, m in metrics.items():
-        p = PAPER_REPORTED[name]
-        label = METHOD_NAMES[name]
+        p = PAPER_REPORTED.get(name)
+        label = METHOD_NAMES.get(name, name)
+        if p is None:
+            notes.append(_momentum_observer_note(scenario, metrics, name, label))
+            continue
         pos = _compare(m.settling_time_s, p["settling_time_s"], m.settled)
         vel = _compare(m.velocity_settling_time_s, p["velocity_settling_time_s"],
                        m.velocity_settled)
@@ -213,15 +300,45 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
     return notes
 
 
+def _momentum_observer_note(scenario: PaperScenario, metrics: dict[str, Metrics], name: str,
+                            label: str) -> str:
+    """The note on the momentum-observer run, which the paper does not have."""
+    m = metrics[name]
+    text = (
+        f"- **{label}** (not in the paper, so its paper columns show —): NDO + ABSMC with the "
+        "NDO replaced by the generalised momentum observer (SPEC §3), K_O = "
+        f"{scenario_momentum_gain(scenario):.3g} 1/s on both joints, the per-period rate of "
+        f"the NDO's slowest mode along the reference at ε = {scenario.gains.eps:g}; position "
+        f"settling {_settle_cell(m, False)} s, velocity settling {_settle_cell(m, True)} s, "
+        f"chattering ±{_pair(m.chatter_amplitude_Nm, '{:.3g}')} N·m"
+    )
+    ndo = metrics.get("ndo_absmc")
+    if ndo is not None:
+        text += (f" (the NDO's: {_settle_cell(ndo, False)} s, {_settle_cell(ndo, True)} s, "
+                 f"±{_pair(ndo.chatter_amplitude_Nm, '{:.3g}')} N·m)")
+    if m.observer_relative_rms_error is not None:
+        text += (f"; observer RMS error / RMS d "
+                 f"{_pair([100 * x for x in m.observer_relative_rms_error], '{:.1f} %')}")
+        if ndo is not None and ndo.observer_relative_rms_error is not None:
+            text += (" (NDO: "
+                     f"{_pair([100 * x for x in ndo.observer_relative_rms_error], '{:.1f} %')})")
+    return text + "."
+
+
 def comparison_markdown(scenario: PaperScenario, metrics: dict[str, Metrics],
                         switching_margin: np.ndarray) -> str:
     """The content of comparison.md."""
+    if GMO_CONTROLLER in metrics:
+        same = ("Same gains for all methods (the momentum-observer run uses K_O instead of "
+                "the NDO's ε)")
+    else:
+        same = "Same gains for all three methods"
     lines = [
         "# absmc paper: the paper's reported numbers and ours",
         "",
         "Yang, Li & Tan (SPIE 12506, 2022), §4: 2-link arm, q_d = 0.2 sin(0.35πt), "
         f"q(0) = {tuple(scenario.q0)}, {scenario.duration:g} s at "
-        f"{1 / scenario.dt:g} Hz, seed {scenario.seed}. Same gains for all three methods: "
+        f"{1 / scenario.dt:g} Hz, seed {scenario.seed}. {same}: "
         f"`{scenario.gains.to_dict()}`.",
         "",
         comparison_table(metrics),
@@ -248,6 +365,8 @@ FIGURES = {
     "fig3_torques.png": "control torques (paper Fig. 3)",
     "fig4_observer.png": "disturbance and its NDO estimate (paper Fig. 4)",
     "errors.png": "|z1| on a log scale with the settling band",
+    "fig4_observer_gmo.png": "disturbance and its momentum-observer estimate (with "
+                             "--momentum-observer)",
 }
 
 
@@ -274,10 +393,15 @@ def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
                                          lambda p: figures.tracking_figure(results, p))
     paths["fig3_torques.png"] = write_atomically(out / "fig3_torques.png",
                                         lambda p: figures.torque_figure(results, p))
-    observed = [r for r in results.values() if not np.all(np.isnan(r.d_hat))]
+    observed = [r for name, r in results.items()
+                if name != GMO_CONTROLLER and not np.all(np.isnan(r.d_hat))]
     if observed:
         paths["fig4_observer.png"] = write_atomically(out / "fig4_observer.png",
                                              lambda p: figures.observer_figure(observed[-1], p))
+    if GMO_CONTROLLER in results:
+        paths["fig4_observer_gmo.png"] = write_atomically(
+            out / "fig4_observer_gmo.png",
+            lambda p: figures.observer_figure(results[GMO_CONTROLLER], p))
     tol = np.asarray(next(iter(metrics.values())).position_tolerance_rad)
     paths["errors.png"] = write_atomically(out / "errors.png",
                                   lambda p: figures.error_figure(results, tol, p))
