@@ -90,8 +90,13 @@ def lock_joints(model: pin.Model, visual_model, controlled: list[str], q_lock: n
     for jid in locked_ids:
         j = model.joints[jid]
         locked[model.names[jid]] = q_lock[j.idx_q:j.idx_q + j.nq].copy()
-    if visual_model is not None:
-        reduced, reduced_visual = pin.buildReducedModel(model, visual_model, locked_ids, q_lock)
-    else:
-        reduced, reduced_visual = pin.buildReducedModel(model, locked_ids, q_lock), None
+    try:
+        if visual_model is not None:
+            reduced, reduced_visual = pin.buildReducedModel(model, visual_model, locked_ids,
+                                                            q_lock)
+        else:
+            reduced, reduced_visual = pin.buildReducedModel(model, locked_ids, q_lock), None
+    except (ValueError, RuntimeError) as exc:  # e.g. duplicate frame names in the URDF
+        raise RobotModelError(f"Pinocchio cannot lock {', '.join(locked)}: "
+                              f"{str(exc).splitlines()[0]}") from None
     return reduced, reduced_visual, locked

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from absmc.errors import AbsmcError, ConfigurationError
-from absmc.output import write_atomically, write_json, write_text
+from absmc.output import prepare_out_dir, write_atomically, write_json, write_text
 
 #: Per-trial numbers (worst joint) kept in the table.
 METRICS = ("rms_error_rad", "settling_time_s", "chatter_amplitude_Nm", "max_abs_torque_Nm")
@@ -178,6 +178,7 @@ def summary_table(stats: dict) -> str:
 
 def write_outputs(out: Path, config: MonteCarloConfig, rows: list[dict]) -> dict[str, Path]:
     """trials.csv, boxplot.png, summary.md and summary.json (last)."""
+    out = prepare_out_dir(out, clear=True)
     stats = percentiles(rows, config.controllers)
     paths = {}
     fields = list(rows[0])

@@ -1,7 +1,10 @@
-"""Writing run outputs, each file atomically.
+"""Writing run outputs, each file atomically, never mixed with an earlier run's.
 
 Each file is written to a temporary name and moved into place, so a crash never leaves a
-file that looks complete but is not.
+file that looks complete but is not. An output folder that holds an earlier absmc run
+has that run's files (:data:`RUN_FILES`) deleted before the new run writes any, so one
+folder never mixes two runs; a folder that holds other files and no absmc run is
+refused rather than written into.
 """
 
 from __future__ import annotations
@@ -22,21 +25,75 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def prepare_out_dir(path: str | Path) -> Path:
+#: The files an absmc run writes into its output folder (``absmc paper``, ``absmc track``,
+#: ``absmc montecarlo`` and the replay page); any of them marks the folder as an absmc run
+#: folder. A command that writes a new file name must add it here.
+RUN_FILES = frozenset({
+    "metrics.json", "comparison.md", "summary.md", "run.npz", "replay.html",
+    "fig2_tracking.png", "fig3_torques.png", "fig4_observer.png", "fig4_observer_gmo.png",
+    "errors.png", "torques.png", "observer.png",
+    "trials.csv", "boxplot.png", "summary.json",
+})
+
+_WRITE_TEST_PREFIX = ".absmc-write-test-"
+
+
+def _is_run_file(entry: Path) -> bool:
+    """Whether ``entry`` is a file of an absmc run, or a temporary one a crash left."""
+    if entry.is_dir() and not entry.is_symlink():
+        return False
+    name = entry.name
+    if name in RUN_FILES or name.startswith(_WRITE_TEST_PREFIX):
+        return True
+    # write_atomically's temporary files: ".<run file>.<random>.tmp"
+    return name.startswith(".") and name.endswith(".tmp") and any(
+        name.startswith(f".{known}.") for known in RUN_FILES)
+
+
+def prepare_out_dir(path: str | Path, *, clear: bool = False) -> Path:
     """Create the output folder if needed and check it can be written.
 
+    An existing folder must be empty or hold an earlier absmc run: at least one of
+    :data:`RUN_FILES` (or a temporary file a crashed absmc write left). Any other files
+    are the user's; a folder with such files and no absmc run is refused, so absmc never
+    writes into, say, a source tree by mistake. In an absmc run folder, files absmc does
+    not know are left alone.
+
+    Args:
+        path: The output folder.
+        clear: Delete the earlier run's files (:data:`RUN_FILES` and crash leftovers)
+            now, so the new run's files are never mixed with the old ones. The command
+            line checks with ``clear=False`` before a run, and the ``write_*_outputs``
+            functions clear just before they write, so a run that fails keeps the
+            earlier run's files.
+
     Raises:
-        OutputError: It exists as a file, or cannot be created or written.
+        OutputError: It exists as a file, cannot be created, listed or written, holds
+            files but no absmc run, or an earlier run's file cannot be deleted.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"output path {path} exists and is not a folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".absmc-write-test-"):
+        entries = sorted(path.iterdir())
+        with tempfile.NamedTemporaryFile(dir=path, prefix=_WRITE_TEST_PREFIX):
             pass
     except OSError as exc:
         raise OutputError(f"cannot write to output folder {path}: {exc.strerror or exc}") from None
+    ours = [e for e in entries if _is_run_file(e)]
+    others = [e.name for e in entries if not _is_run_file(e)]
+    if others and not ours:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        raise OutputError(f"output folder {path} is not empty and holds no absmc run "
+                          f"({shown}): choose a new or empty folder, or an earlier run's")
+    if clear:
+        for entry in ours:
+            try:
+                entry.unlink(missing_ok=True)
+            except OSError as exc:
+                raise OutputError(f"cannot delete {entry} of the earlier run in {path}: "
+                                  f"{exc.strerror or exc}") from None
     return path
 
 

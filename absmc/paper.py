@@ -374,13 +374,15 @@ def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
                         results: dict[str, SimulationResult]) -> dict[str, Path]:
     """Write metrics.json, comparison.md, the figures and run.npz into ``out_dir``.
 
-    metrics.json is written last, so its presence means the run's outputs are complete.
+    An earlier absmc run's files there are deleted first, so the folder never mixes two
+    runs; metrics.json is written last, so its presence means the run's outputs are
+    complete.
 
     Raises:
-        OutputError: The folder cannot be written.
+        OutputError: The folder cannot be written, or holds other files and no absmc run
+            (:func:`~absmc.output.prepare_out_dir`).
     """
-    out = prepare_out_dir(out_dir)
-    (out / "metrics.json").unlink(missing_ok=True)
+    out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
     metrics = {name: compute_metrics(res) for name, res in results.items()}
     robot = Robot.paper()
     margin = max_inverse_inertia_disturbance(robot, next(iter(results.values())))

@@ -65,6 +65,10 @@ class Robot:
         q_home: A reference configuration (nq,), e.g. from an SRDF; neutral by default.
         package_dirs: Folders that resolve ``package://`` mesh paths.
         locked_joints: Joints removed from the model and held rigid, with their positions.
+
+    Raises:
+        RobotModelError: No movable joint, or M(q_home) is singular (a joint moves no mass).
+        ShapeError: ``q_home`` does not have nq entries.
     """
 
     def __init__(
@@ -97,6 +101,7 @@ class Robot:
         for i in range(1, self.model.njoints):
             dof_joint += [self.model.names[i]] * self.model.joints[i].nv
         self.dof_joint_names: tuple[str, ...] = tuple(dof_joint)
+        _check_inertia(self)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -129,44 +134,13 @@ class Robot:
         Raises:
             RobotModelError: The file is missing, malformed or has no movable joint.
         """
-        info = read_urdf(path)
-        xml = pinocchio_ready_xml(info.path)
-        try:
-            model = (pin.buildModelFromUrdf(str(info.path)) if xml is None
-                     else pin.buildModelFromXML(xml))
-        except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
-            raise RobotModelError(f"Pinocchio cannot build {path}: {exc}") from None
-        if gravity is not None:
-            model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
-        dirs = list(package_dirs or []) + [str(info.path.parent)]
-        visual = _visual_model(model, info.path, xml, dirs)
-        if visual is None:
-            warnings.warn(f"meshes of {info.path.name} could not be loaded: the controller "
-                          "runs (meshes matter only for the viewer, which draws simple shapes)",
-                          MissingMeshWarning, stacklevel=2)
+        model, visual, info, dirs = _urdf_model(path, package_dirs, gravity)
         return cls._assemble(model, visual, info, name or info.robot_name, q_home, dirs, joints)
 
     @classmethod
     def _assemble(cls, model, visual, info, name, q_home, package_dirs, joints) -> Robot:
         """Lock the joints not controlled and make the Robot."""
-        q_home = pin.neutral(model) if q_home is None else np.asarray(q_home, dtype=float)
-        if isinstance(joints, str):
-            if joints not in ("default", "all"):
-                raise RobotModelError(f"joints must be 'default', 'all' or a list of joint "
-                                      f"names, got {joints!r}")
-            controlled = default_controlled_joints(model, info)
-            if joints == "all":
-                mimics = mimic_joints(info)
-                controlled = [model.names[i] for i in range(1, model.njoints)
-                              if model.joints[i].nv > 0 and model.names[i] not in mimics]
-        else:
-            controlled = list(joints)
-        reduced, reduced_visual, locked = lock_joints(model, visual, controlled, q_home, info)
-        if locked:
-            keep = [i for i in range(1, model.njoints) if model.names[i] not in locked]
-            q_home = np.concatenate([q_home[model.joints[i].idx_q:
-                                            model.joints[i].idx_q + model.joints[i].nq]
-                                     for i in keep])
+        reduced, reduced_visual, q_home, locked = _reduce(model, visual, info, q_home, joints)
         return cls(reduced, name=name, urdf=info, visual_model=reduced_visual, q_home=q_home,
                    package_dirs=tuple(package_dirs), locked_joints=locked)
 
@@ -211,9 +185,10 @@ class Robot:
                                  dirs, joints)
         # Mounted fixed: the URDF without the free-flyer root joint; the SRDF's posture
         # minus the base coordinates.
-        robot = cls.from_urdf(loader.df_path, dirs, name=name, joints="all")
-        q_home = np.asarray(wrapper.q0)[7:] if len(wrapper.q0) == robot.nq + 7 else None
-        return cls._assemble(robot.model, robot.visual_model, info, name, q_home, dirs, joints)
+        model, visual, _, _ = _urdf_model(loader.df_path, dirs, None)
+        model, visual, _, _ = _reduce(model, visual, info, None, "all")  # mimic joints out
+        q_home = np.asarray(wrapper.q0)[7:] if len(wrapper.q0) == model.nq + 7 else None
+        return cls._assemble(model, visual, info, name, q_home, dirs, joints)
 
     @classmethod
     def paper(cls) -> Robot:
@@ -439,6 +414,57 @@ class Robot:
         return self.data.ddq
 
 
+def _urdf_model(path, package_dirs, gravity):
+    """(model, visual model, URDF info, package dirs) of a URDF file, checked by yourdfpy.
+
+    Raises:
+        RobotModelError: The file is missing, malformed or has no movable joint.
+    """
+    info = read_urdf(path)
+    xml = pinocchio_ready_xml(info.path)
+    try:
+        model = (pin.buildModelFromUrdf(str(info.path)) if xml is None
+                 else pin.buildModelFromXML(xml))
+    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+        raise RobotModelError(f"Pinocchio cannot build {path}: {exc}") from None
+    if gravity is not None:
+        model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
+    dirs = list(package_dirs or []) + [str(info.path.parent)]
+    visual = _visual_model(model, info.path, xml, dirs)
+    if visual is None:
+        warnings.warn(f"meshes of {info.path.name} could not be loaded: the controller "
+                      "runs (meshes matter only for the viewer, which draws simple shapes)",
+                      MissingMeshWarning, stacklevel=3)
+    return model, visual, info, dirs
+
+
+def _reduce(model, visual, info, q_home, joints):
+    """(model, visual model, q_home, locked joints) with the joints not controlled locked.
+
+    Raises:
+        RobotModelError: ``joints`` is neither "default", "all" nor a list of names.
+    """
+    q_home = pin.neutral(model) if q_home is None else np.asarray(q_home, dtype=float)
+    if isinstance(joints, str):
+        if joints not in ("default", "all"):
+            raise RobotModelError(f"joints must be 'default', 'all' or a list of joint "
+                                  f"names, got {joints!r}")
+        controlled = default_controlled_joints(model, info)
+        if joints == "all":
+            mimics = mimic_joints(info)
+            controlled = [model.names[i] for i in range(1, model.njoints)
+                          if model.joints[i].nv > 0 and model.names[i] not in mimics]
+    else:
+        controlled = list(joints)
+    reduced, reduced_visual, locked = lock_joints(model, visual, controlled, q_home, info)
+    if locked:
+        keep = [i for i in range(1, model.njoints) if model.names[i] not in locked]
+        q_home = np.concatenate([q_home[model.joints[i].idx_q:
+                                        model.joints[i].idx_q + model.joints[i].nq]
+                                 for i in keep])
+    return reduced, reduced_visual, q_home, locked
+
+
 def _visual_model(model: pin.Model, path: Path, xml: str | None, package_dirs: list[str]):
     """The URDF's visual geometry, or ``None`` when it cannot be loaded (missing meshes)."""
     try:
@@ -450,6 +476,50 @@ def _visual_model(model: pin.Model, path: Path, xml: str | None, package_dirs: l
         )
     except Exception:
         return None
+
+
+#: A pivot of M below this times M's largest diagonal entry is a singular M (round-off of
+#: an exact zero); the smallest among example-robot-data's fixed-base arms is ~2e-7.
+SINGULAR_MASS_RTOL = 1e-12
+
+
+def _check_inertia(robot: Robot) -> None:
+    """Refuse a model whose M(q_home) is singular, naming the first joint at fault.
+
+    CRBA at the home configuration, then Cholesky pivots in joint order: the pivot of
+    joint i is what its subtree's inertia about its axis adds to what the joints before
+    it already move. A zero diagonal entry M_ii means the links after joint i have no
+    mass and no inertia about its axis; a zero pivot with M_ii > 0 means its axis lines
+    up with an earlier joint's and nothing massive lies between them.
+
+    Raises:
+        RobotModelError: M(q_home) is not finite, or has a pivot ≤ 0 (relative to
+            :data:`SINGULAR_MASS_RTOL`).
+        ShapeError: ``q_home`` does not have nq entries.
+    """
+    q = robot.check_q(robot.q_home, "q_home")
+    M = robot.mass_matrix(q)
+    if not np.all(np.isfinite(M)):
+        i = int(np.flatnonzero(~np.isfinite(M).all(axis=1))[0])
+        raise RobotModelError(f"robot {robot.name!r}: M(q) is not finite at the home "
+                              f"configuration (joint {robot.dof_joint_names[i]!r}): check "
+                              "the links' masses and inertias")
+    tol = SINGULAR_MASS_RTOL * max(float(np.max(np.diag(M))), np.finfo(float).tiny)
+    A = M.copy()
+    for i in range(len(A)):
+        pivot = A[i, i]
+        if pivot <= tol:
+            joint = robot.dof_joint_names[i]
+            if M[i, i] <= tol:
+                raise RobotModelError(
+                    f"robot {robot.name!r}: joint {joint!r} moves no mass: the links after "
+                    "it have zero mass and zero inertia about its axis, so M(q) is singular; "
+                    "give them an <inertial> or lock the joint")
+            raise RobotModelError(
+                f"robot {robot.name!r}: M(q) is singular at the home configuration: joint "
+                f"{joint!r} adds no inertia to what the joints before it move (its axis lines "
+                "up with an earlier joint's, with nothing massive between them)")
+        A[i + 1:, i + 1:] -= np.outer(A[i + 1:, i], A[i, i + 1:]) / pivot
 
 
 def _check_vector(x, n: int, what: str, size_name: str, robot: Robot) -> np.ndarray:

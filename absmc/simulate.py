@@ -258,7 +258,7 @@ def simulate(
             if over.any():
                 violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
-        d = disturbance(t, q, v) if disturbance is not None else zero
+        d = zero if disturbance is None else _checked_disturbance(disturbance(t, q, v), t, model)
         rec["q"][k], rec["v"][k] = q, v
         rec["q_ref"][k], rec["v_ref"][k], rec["a_ref"][k] = q_d, v_d, a_d
         rec["tau"][k], rec["tau_applied"][k], rec["d"][k] = tau, tau_applied, d
@@ -267,9 +267,13 @@ def simulate(
         rec["D_hat"][k] = np.nan if D_hat is None else D_hat
         if k == n_steps:
             break
+        q_k, v_k = q, v
         for i in range(int(substeps)):
             q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None)
         if not ok:
+            if disturbance is not None:  # name a non-finite disturbance as the cause
+                for ts in t + hs * np.arange(0.5, int(substeps) + 0.25, 0.5):  # RK4 stage times
+                    _checked_disturbance(disturbance(ts, q_k, v_k), ts, model)
             _check_state(plant, q, v, t + h, velocity_bound)
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
@@ -312,6 +316,18 @@ def _lumped_disturbance(model: Robot, plant: Robot, rec: dict) -> np.ndarray:
         a = plant.forward_dynamics(q, v, rec["tau_applied"][k] + rec["d"][k])
         out[k] = model.mass_matrix(q) @ a + model.nonlinear_effects(q, v) - rec["tau"][k]
     return out
+
+
+def _checked_disturbance(d, t: float, model: Robot) -> np.ndarray:
+    """The disturbance at a sample as an (nv,) array, or ShapeError / DivergenceError."""
+    d = np.asarray(d, dtype=float)
+    if d.shape != (model.nv,):
+        raise ShapeError(f"disturbance returned shape {d.shape} but robot {model.name!r} has "
+                         f"nv={model.nv}")
+    if not np.all(np.isfinite(d)):
+        j = int(np.flatnonzero(~np.isfinite(d))[0])
+        raise DivergenceError(t, model.dof_joint_names[j], "disturbance is not finite")
+    return d
 
 
 def _torque_limit(plant: Robot, torque_limit) -> np.ndarray | None:

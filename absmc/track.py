@@ -258,9 +258,16 @@ def observer_gain_summary(metrics: dict[str, Metrics]) -> str | None:
 def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenario,
                         setup: TrackSetup, gains: Gains, results: dict[str, SimulationResult]
                         ) -> dict[str, Path]:
-    """Write metrics.json, summary.md, figures and run.npz; metrics.json last."""
-    out = prepare_out_dir(out_dir)
-    (out / "metrics.json").unlink(missing_ok=True)
+    """Write metrics.json, summary.md, figures and run.npz; metrics.json last.
+
+    An earlier absmc run's files in ``out_dir`` are deleted first, so the folder never
+    mixes two runs.
+
+    Raises:
+        OutputError: The folder cannot be written, or holds other files and no absmc run
+            (:func:`~absmc.output.prepare_out_dir`).
+    """
+    out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
     metrics = track_metrics(setup, results)
     paths = {}
     arrays = {}

@@ -11,6 +11,7 @@ import math
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
+from xml.parsers import expat
 
 from absmc.errors import RobotModelError
 
@@ -70,6 +71,66 @@ class UrdfInfo:
         raise KeyError(name)
 
 
+#: Bytes read at a time while looking for a DTD before the root element.
+_PROLOG_CHUNK = 1 << 16
+
+
+class _RootReached(Exception):
+    """The prolog is over: the root element starts, no DTD can follow."""
+
+
+class _EntityRefused(Exception):
+    """The prolog declares an entity or names an external DTD."""
+
+
+def refuse_xml_entities(path: Path) -> None:
+    """Refuse a file whose DOCTYPE declares entities or names an external DTD.
+
+    A URDF needs no DTD. Entity declarations are what an XML bomb ("billion laughs":
+    entities that expand to gigabytes) and an external-entity read (``SYSTEM
+    "file:///etc/passwd"``) are made of, and both expat and lxml would expand them. They
+    can only stand in the DOCTYPE, before the root element, so only the file's prolog is
+    read, in chunks, by an expat parser that stops at the first declaration, before
+    anything is expanded, or at the root element's start tag. Memory stays bounded
+    by the chunk size whatever the file holds.
+
+    Args:
+        path: The file, known to exist and be readable.
+
+    Raises:
+        RobotModelError: The DOCTYPE declares an entity or names an external DTD.
+    """
+    parser = expat.ParserCreate()
+
+    def doctype(name, system_id, public_id, has_internal_subset):
+        if system_id or public_id:
+            raise _EntityRefused(f"its DOCTYPE names an external DTD {system_id or public_id!r}")
+
+    def entity(name, is_parameter_entity, value, base, system_id, public_id, notation):
+        kind = "external XML entity" if value is None else "XML entity"
+        where = f" ({system_id or public_id!r})" if value is None else ""
+        raise _EntityRefused(f"its DOCTYPE declares the {kind} {name!r}{where}")
+
+    def root(name, attributes):
+        raise _RootReached
+
+    parser.StartDoctypeDeclHandler = doctype
+    parser.EntityDeclHandler = entity
+    parser.StartElementHandler = root
+    try:
+        with path.open("rb") as f:
+            while chunk := f.read(_PROLOG_CHUNK):
+                parser.Parse(chunk, False)
+            parser.Parse(b"", True)
+    except (_RootReached, expat.ExpatError):
+        return  # a clean prolog; or not XML, which the strict parse reports
+    except _EntityRefused as exc:
+        raise RobotModelError(
+            f"refused URDF {path}: {exc}; a URDF needs no DTD entities, and absmc does not "
+            "expand them (XML bombs and external-file reads are made of them)"
+        ) from None
+
+
 def _float_or(value, default):
     if value is None:
         return default
@@ -77,6 +138,25 @@ def _float_or(value, default):
         return float(value)
     except (TypeError, ValueError):
         return default
+
+
+def _check_inertial(path: Path, link) -> None:
+    """Refuse a link whose mass or inertia is not finite, or whose mass is negative.
+
+    urdfdom (Pinocchio's parser) drops such an ``<inertial>`` with a message on stderr
+    and goes on with a massless link.
+    """
+    inertial = link.inertial
+    if inertial is None:
+        return
+    mass = _float_or(inertial.mass, math.nan)
+    if not (math.isfinite(mass) and mass >= 0):
+        raise RobotModelError(f"URDF {path}: link {link.name!r} has mass {inertial.mass}: "
+                              "a mass must be a finite number ≥ 0 [kg]")
+    inertia = inertial.inertia
+    if inertia is not None and not all(math.isfinite(float(x)) for x in inertia.flat):
+        raise RobotModelError(f"URDF {path}: link {link.name!r} has a non-finite inertia "
+                              "entry: inertias must be finite [kg·m²]")
 
 
 def read_urdf(path: str | Path) -> UrdfInfo:
@@ -89,8 +169,9 @@ def read_urdf(path: str | Path) -> UrdfInfo:
         The file's joints with their limits and mimic information.
 
     Raises:
-        RobotModelError: The file is missing, unreadable, not a well-formed URDF, or has
-            no movable joint.
+        RobotModelError: The file is missing, unreadable, not a well-formed URDF, declares
+            XML entities or an external DTD, gives a link a non-finite or negative mass
+            or a non-finite inertia, or has no movable joint.
     """
     import yourdfpy  # deferred: it pulls in trimesh, which costs ~0.3 s to import
 
@@ -104,6 +185,7 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             f.read(1)
     except OSError as exc:
         raise RobotModelError(f"cannot read URDF file {path}: {exc.strerror}") from None
+    refuse_xml_entities(path)  # before any parser could expand one
     try:  # strict XML first: yourdfpy silently recovers from broken XML
         ElementTree.parse(path)
     except ElementTree.ParseError as exc:
@@ -121,6 +203,8 @@ def read_urdf(path: str | Path) -> UrdfInfo:
     robot = urdf.robot
     if robot is None or not robot.links:
         raise RobotModelError(f"malformed URDF {path}: no <robot> with links")
+    for link in robot.links:
+        _check_inertial(path, link)
     joints = []
     for j in robot.joints:
         limit = j.limit

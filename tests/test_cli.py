@@ -68,3 +68,27 @@ def test_unwritable_out_gives_one_line(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith("absmc: error: output path")
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("this is not XML\n", "malformed URDF that.urdf: not well-formed XML"),
+    ('<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aa">]><robot name="&a;"/>',
+     "refused URDF that.urdf: its DOCTYPE declares the XML entity 'a'"),
+])
+def test_info_on_a_bad_urdf_gives_one_line(tmp_path, text, needle):
+    (tmp_path / "that.urdf").write_text(text)
+    r = _absmc("info", "that.urdf", cwd=tmp_path)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("absmc: error: ") and needle in lines[0], \
+        r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_out_holding_other_files_gives_one_line(tmp_path):
+    (tmp_path / "keep.txt").write_text("mine")
+    r = _absmc("paper", "--duration", "0.05", "--out", str(tmp_path))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "holds no absmc run (keep.txt)" in lines[0], r.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
