@@ -279,6 +279,16 @@ def _robot_arguments(p) -> None:
                    help="fix a floating-base robot's base to the world")
 
 
+def _realism_arguments(p, *, mass_error: float, q_noise: float, v_noise: float) -> None:
+    p.add_argument("--mass-error", type=_non_negative_float, default=mass_error,
+                   metavar="PCT", help="plant bodies' mass and inertia scaled by seeded "
+                   f"factors within ±PCT %% of the model's (default {mass_error:g})")
+    p.add_argument("--q-noise", type=_non_negative_float, default=q_noise, metavar="RAD",
+                   help=f"std of the position measurement noise [rad] (default {q_noise:g})")
+    p.add_argument("--v-noise", type=_non_negative_float, default=v_noise, metavar="RAD_S",
+                   help=f"std of the velocity measurement noise [rad/s] (default {v_noise:g})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``absmc`` argument parser."""
     parser = _Parser(prog="absmc", description="Adaptive backstepping sliding mode control "
@@ -319,13 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
     p.add_argument("--no-torque-limit", action="store_true",
                    help="do not saturate at the URDF effort limits")
-    p.add_argument("--mass-error", type=_non_negative_float, default=0.0, metavar="PCT",
-                   help="plant bodies' mass and inertia scaled by seeded factors within "
-                        "±PCT %% of the model's")
-    p.add_argument("--q-noise", type=_non_negative_float, default=0.0, metavar="RAD",
-                   help="std of the position measurement noise [rad]")
-    p.add_argument("--v-noise", type=_non_negative_float, default=0.0, metavar="RAD_S",
-                   help="std of the velocity measurement noise [rad/s]")
+    _realism_arguments(p, mass_error=0.0, q_noise=0.0, v_noise=0.0)
     p.add_argument("--encoder-counts", type=int, default=0,
                    help="encoder counts per revolution (0: no quantisation)")
     p.add_argument("--delay", type=int, default=0, metavar="STEPS",
@@ -343,12 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"output folder (default: {DEFAULT_OUT}/montecarlo-ROBOT)")
     p.add_argument("--duration", type=_positive_float, default=5.0, help="trial length [s]")
     p.add_argument("--seed", type=int, default=0, help="seed of trial 0 (trial i: seed + i)")
-    p.add_argument("--mass-error", type=_non_negative_float, default=10.0, metavar="PCT",
-                   help="plant mass/inertia spread [%%] (default 10)")
-    p.add_argument("--q-noise", type=_non_negative_float, default=1e-5, metavar="RAD",
-                   help="position noise std [rad]")
-    p.add_argument("--v-noise", type=_non_negative_float, default=1e-4, metavar="RAD_S",
-                   help="velocity noise std [rad/s]")
+    _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
     p.add_argument("--controller", default="ndo_absmc,absmc", help="controllers, comma-separated")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: a LocalCluster here)")

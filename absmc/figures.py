@@ -41,7 +41,8 @@ def first_joints(results: dict[str, SimulationResult], n: int) -> dict[str, Simu
     return out
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed), imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,7 +57,7 @@ def _label(name: str) -> str:
 
 def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
     """Fig. 2: joint angles and velocities against the reference, every method."""
-    plt = _pyplot()
+    plt = pyplot()
     first = next(iter(results.values()))
     nv = first.v.shape[1]
     fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 6.5), sharex=True, squeeze=False)
@@ -73,13 +74,13 @@ def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
         ax_q.set_title(f"joint {j + 1} ({first.joint_names[j]})")
     axes[0, 0].legend(fontsize=8, loc="upper right")
     fig.suptitle("Tracking of the reference (cf. paper Fig. 2)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, path: Path
                  ) -> Path:
     """|z1| on a log scale with the 2 % settling band: where settling times come from."""
-    plt = _pyplot()
+    plt = pyplot()
     first = next(iter(results.values()))
     nv = first.v.shape[1]
     fig, axes = plt.subplots(1, nv, figsize=(5 * nv, 3.5), squeeze=False)
@@ -94,12 +95,12 @@ def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, p
         ax.set_ylabel(f"|z1| joint {j + 1} [rad]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Position error")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
     """Fig. 3: control torques, one row per method (each with its own scale)."""
-    plt = _pyplot()
+    plt = pyplot()
     names = list(results)
     nv = results[names[0]].v.shape[1]
     fig, axes = plt.subplots(len(names), nv, figsize=(5 * nv, 2.4 * len(names)), sharex=True,
@@ -114,12 +115,12 @@ def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
     for j in range(nv):
         axes[-1, j].set_xlabel("t [s]")
     fig.suptitle("Control torques (cf. paper Fig. 3)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def observer_figure(result: SimulationResult, path: Path) -> Path:
     """Fig. 4: the true disturbance d and the observer's estimate d̂, per joint."""
-    plt = _pyplot()
+    plt = pyplot()
     nv = result.v.shape[1]
     fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 5.5), sharex=True, squeeze=False)
     for j in range(nv):
@@ -135,10 +136,11 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
         ax_e.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Disturbance and its estimate, {result.controller} (cf. paper Fig. 4)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write as PNG (whatever the file's suffix) and close a figure."""
     import matplotlib.pyplot as plt
 
     fig.tight_layout()

@@ -209,9 +209,9 @@ def _finite(obj):
 
 
 def _boxplot(rows: list[dict], controllers: tuple[str, ...], path: Path) -> Path:
-    from absmc.figures import COLOURS, _pyplot, _save
+    from absmc.figures import COLOURS, pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.8))
     for ax, key in zip(axes, METRICS, strict=True):
         data = [[r[key] for r in rows if r["controller"] == c and not r["diverged"]]
@@ -223,4 +223,4 @@ def _boxplot(rows: list[dict], controllers: tuple[str, ...], path: Path) -> Path
         ax.set_yscale("log")
         ax.set_title(key, fontsize=9)
     fig.suptitle(f"{len(rows) // len(controllers)} seeded trials (worst joint per trial)")
-    return _save(fig, path)
+    return save_figure(fig, path)
