@@ -129,7 +129,7 @@ class SmoothRandomDisturbance(Disturbance):
 
     def __call__(self, t, q, v):
         """Σ a_i sin(ω_i t + φ_i) per joint."""
-        return np.sum(self.amplitudes * np.sin(self.omegas * t + self.phases), axis=0)
+        return (self.amplitudes * np.sin(self.omegas * t + self.phases)).sum(axis=0)
 
 
 def paper_disturbance(seed: int = 0, nv: int = 2, scale=1.0) -> Disturbance:

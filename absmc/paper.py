@@ -55,7 +55,8 @@ class PaperScenario:
     Attributes:
         duration: Run length [s].
         dt: Control period [s] (1 kHz).
-        substeps: RK4 steps per control period.
+        substeps: RK4 steps per control period (2: the run agrees with 4 substeps to
+            ~1e-12 in q and τ, see tests/test_paper.py, at half the cost).
         q0: Initial configuration [rad].
         seed: Seed of the smooth random part w(t) of the disturbance.
         gains: Shared gains of the three methods.
@@ -63,7 +64,7 @@ class PaperScenario:
 
     duration: float = 10.0
     dt: float = 1e-3
-    substeps: int = 4
+    substeps: int = 2
     q0: tuple[float, float] = (0.1, 0.1)
     seed: int = 0
     gains: Gains = field(default_factory=Gains.paper)

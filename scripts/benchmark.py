@@ -34,7 +34,9 @@ import numpy as np
 import pinocchio as pin
 
 import absmc
+from absmc.paper import PaperScenario
 from absmc.simulate import _RK4
+from absmc.track import TrackScenario
 
 ROBOTS = ("paper", "ur5", "xarm7")
 REPO = Path(__file__).resolve().parent.parent
@@ -120,8 +122,8 @@ def bench_robot(name: str, rounds: int) -> dict:
     settings = {"lean": (None, 1)}
     # the paper's disturbance; on other arms scaled by M_ii(home) / 3 kg m² as absmc track does
     scale = 1.0 if name == "paper" else np.diag(robot.mass_matrix(robot.q_home)) / 3.0
-    settings["paper pattern"] = (absmc.paper_disturbance(0, robot.nv, scale=scale),
-                                 4 if name == "paper" else 2)
+    substeps = PaperScenario().substeps if name == "paper" else TrackScenario().substeps
+    settings["paper pattern"] = (absmc.paper_disturbance(0, robot.nv, scale=scale), substeps)
     for label, (disturbance, substeps) in settings.items():
         ctrl = absmc.make_controller("ndo_absmc", robot, gains)
         ctrl.reset(q, v)
@@ -223,8 +225,9 @@ def main(argv=None) -> None:
     print()
     print(table(results))
     print()
-    print("lean: no disturbance, RK4 with 1 substep; pattern: the paper's disturbance, 4 "
-          "substeps on the paper arm and 2 on the others (as absmc paper / absmc track).")
+    print("lean: no disturbance, RK4 with 1 substep; pattern: the paper's disturbance with "
+          f"{PaperScenario().substeps} substeps on the paper arm and {TrackScenario().substeps} "
+          "on the others (as absmc paper / absmc track).")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")

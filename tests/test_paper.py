@@ -33,3 +33,13 @@ def test_ndo_absmc_chatters_less_than_the_paper_and_both_baselines(paper_metrics
 def test_observer_steady_error_below_ten_percent(paper_metrics):
     rel = paper_metrics["ndo_absmc"].observer_relative_rms_error
     assert max(rel) < 0.10
+
+
+@pytest.mark.slow
+def test_two_substeps_integrate_the_paper_arm_as_well_as_four():
+    short = dict(duration=3.0)
+    two = run_paper(PaperScenario(substeps=2, **short), controllers=("ndo_absmc", "smc"))
+    four = run_paper(PaperScenario(substeps=4, **short), controllers=("ndo_absmc", "smc"))
+    for name in two:
+        assert np.abs(two[name].q - four[name].q).max() < 1e-10
+        assert np.abs(two[name].tau - four[name].tau).max() < 1e-8
