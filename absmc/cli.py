@@ -103,14 +103,13 @@ def _cmd_paper(args) -> int:
         warnings.simplefilter("always")
         results = run_paper(scenario, controllers, progress=Progress())
     _print_warnings(caught)
-    paths = write_paper_outputs(out, scenario, results)
+    from absmc.metrics import compute_metrics
     from absmc.robot import Robot
 
+    metrics = {name: compute_metrics(res) for name, res in results.items()}
+    paths = write_paper_outputs(out, scenario, results, metrics)
     shown = _replay(args, Robot.paper(), results, Path(out))
     paths["replay.html"] = shown.html_path
-    from absmc.metrics import compute_metrics
-
-    metrics = {name: compute_metrics(res) for name, res in results.items()}
     sys.stderr.flush()
     print()
     print(comparison_table(metrics))
@@ -202,10 +201,10 @@ def _cmd_track(args) -> int:
         t0 = time.perf_counter()
         setup, gains, results = run_track(robot, scenario, progress=Progress())
     _print_warnings(caught)
-    paths = write_track_outputs(out, robot, scenario, setup, gains, results)
+    metrics = track_metrics(setup, results)
+    paths = write_track_outputs(out, robot, scenario, setup, gains, results, metrics)
     shown = _replay(args, robot, results, Path(out))
     paths["replay.html"] = shown.html_path
-    metrics = track_metrics(setup, results)
     sys.stderr.flush()
     print()
     print(summary_table(robot, metrics, results))

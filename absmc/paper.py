@@ -372,8 +372,11 @@ FIGURES = {
 
 
 def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
-                        results: dict[str, SimulationResult]) -> dict[str, Path]:
+                        results: dict[str, SimulationResult],
+                        metrics: dict[str, Metrics] | None = None) -> dict[str, Path]:
     """Write metrics.json, comparison.md, the figures and run.npz into ``out_dir``.
+
+    ``metrics`` are the runs' SPEC §6 metrics when the caller has them already.
 
     An earlier absmc run's files there are deleted first, so the folder never mixes two
     runs; metrics.json is written last, so its presence means the run's outputs are
@@ -384,7 +387,8 @@ def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
             (:func:`~absmc.output.prepare_out_dir`).
     """
     out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
-    metrics = {name: compute_metrics(res) for name, res in results.items()}
+    if metrics is None:
+        metrics = {name: compute_metrics(res) for name, res in results.items()}
     robot = Robot.paper()
     margin = max_inverse_inertia_disturbance(robot, next(iter(results.values())))
     paths = {}

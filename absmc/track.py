@@ -256,9 +256,11 @@ def observer_gain_summary(metrics: dict[str, Metrics]) -> str | None:
 
 
 def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenario,
-                        setup: TrackSetup, gains: Gains, results: dict[str, SimulationResult]
-                        ) -> dict[str, Path]:
+                        setup: TrackSetup, gains: Gains, results: dict[str, SimulationResult],
+                        metrics: dict[str, Metrics] | None = None) -> dict[str, Path]:
     """Write metrics.json, summary.md, figures and run.npz; metrics.json last.
+
+    ``metrics`` are :func:`track_metrics` of the runs when the caller has them already.
 
     An earlier absmc run's files in ``out_dir`` are deleted first, so the folder never
     mixes two runs.
@@ -268,7 +270,8 @@ def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenar
             (:func:`~absmc.output.prepare_out_dir`).
     """
     out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
-    metrics = track_metrics(setup, results)
+    if metrics is None:
+        metrics = track_metrics(setup, results)
     paths = {}
     arrays = {}
     for name, res in results.items():
