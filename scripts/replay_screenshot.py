@@ -9,7 +9,7 @@ Makes the README's UR5 picture::
 import argparse
 import sys
 
-from absmc.viz.browser import screenshot
+from absmc.viz.headless import screenshot
 
 
 def main() -> int:
@@ -19,7 +19,7 @@ def main() -> int:
     parser.add_argument("--size", default="1000x650", help="window size WxH in pixels")
     args = parser.parse_args()
     w, h = (int(x) for x in args.size.split("x"))
-    if not screenshot(args.html, args.png, size=(w, h), budget_ms=4000):
+    if not screenshot(args.html, args.png, size=(w, h)):
         print("replay_screenshot: chromium not found or it wrote nothing "
               "(apt-get install -y chromium)", file=sys.stderr)
         return 1

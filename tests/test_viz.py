@@ -16,7 +16,7 @@ import absmc
 viz = pytest.importorskip("absmc.viz")
 from absmc.viz import server as viz_server  # noqa: E402
 from absmc.viz.animation import frame_samples  # noqa: E402
-from absmc.viz.browser import find_chromium, screenshot  # noqa: E402
+from absmc.viz.headless import find_chromium, screenshot  # noqa: E402
 
 CHROMIUM = find_chromium()
 
@@ -194,8 +194,7 @@ def test_no_display_prints_where_to_look(paper, paper_runs, monkeypatch, capsys,
 def _screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
     from PIL import Image
 
-    # a generous virtual-time budget: software WebGL on a loaded 2-core machine is slow
-    assert screenshot(html, png, profile=profile, budget_ms=6000), \
+    assert screenshot(html, png, profile=profile), \
         f"chromium wrote no screenshot of {html}"
     return np.asarray(Image.open(png).convert("RGB"), dtype=int)
 
@@ -219,3 +218,17 @@ def test_browser_draws_the_robot(which, request, tmp_path):
     assert shown.std() > 5 and hidden.std() > 5, "blank page: WebGL did not render"
     changed = (np.abs(shown - hidden).max(axis=2) > 40).mean()
     assert changed > 0.003, f"only {changed:.2%} of the pixels show the robot"
+
+
+def test_a_hung_browser_is_killed_and_reported(tmp_path, monkeypatch):
+    import absmc.viz.headless as headless
+
+    hung = tmp_path / "chromium"
+    hung.write_text("#!/bin/sh\nsleep 600\n")
+    hung.chmod(0o755)
+    monkeypatch.setattr(headless, "find_chromium", lambda: str(hung))
+    png = tmp_path / "shot.png"
+    assert not screenshot(tmp_path / "page.html", png, timeout_s=0.5, attempts=2)
+    assert not png.exists()
+    left = subprocess.run(["pgrep", "-f", str(hung)], capture_output=True, text=True).stdout
+    assert left == "", "the hung process was left running"
