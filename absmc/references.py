@@ -17,6 +17,26 @@ class Reference(ABC):
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference sample at time t in [s]."""
 
+    def sample(self, times: np.ndarray, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The samples at ``times`` [s] as arrays q_d (N, nq), q̇_d (N, nv), q̈_d (N, nv).
+
+        One call of the reference per time here; subclasses vectorise where they can.
+
+        Raises:
+            ShapeError: A sample does not have nq, nv, nv entries.
+        """
+        out = (np.empty((len(times), nq)), np.empty((len(times), nv)),
+               np.empty((len(times), nv)))
+        for k, t in enumerate(np.asarray(times, dtype=float).tolist()):
+            for rows, x, name in zip(out, self(t), ("q_d", "v_d", "a_d"), strict=True):
+                x = np.asarray(x, dtype=float)
+                if x.shape != rows.shape[1:]:
+                    raise ShapeError(f"reference {name}.shape={x.shape} at t = {t:g} s but "
+                                     f"the robot needs {rows.shape[1:]}")
+                rows[k] = x
+        return out
+
 
 class SinusoidReference(Reference):
     """Per-joint sinusoids about a centre configuration.
@@ -65,6 +85,22 @@ class SinusoidReference(Reference):
         offset = self.amplitude * np.sin(arg)
         q_d = self.center + offset if self.robot is None else self.robot.integrate(
             self.center, offset)
+        return q_d, self.amplitude * self.omega * np.cos(arg), -self.amplitude * self.omega**2 * (
+            np.sin(arg))
+
+
+    def sample(self, times, nq, nv):
+        """The samples at ``times`` [s], vectorised on a vector space.
+
+        The arithmetic is :meth:`__call__`'s, so each row equals that sample bit for bit.
+        """
+        if self.robot is not None and not self.robot.is_vector_space:
+            return super().sample(times, nq, nv)
+        if self.center.shape != (nq,) or self.amplitude.shape != (nv,):
+            raise ShapeError(f"reference has nq={self.center.size}, nv={self.amplitude.size}; "
+                             f"expected nq={nq}, nv={nv}")
+        arg = self.omega * np.asarray(times, dtype=float)[:, None] + self.phase
+        q_d = self.center + self.amplitude * np.sin(arg)
         return q_d, self.amplitude * self.omega * np.cos(arg), -self.amplitude * self.omega**2 * (
             np.sin(arg))
 

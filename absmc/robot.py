@@ -379,21 +379,9 @@ class Robot:
         results through :meth:`dynamics_views`. No input checks: q, q̇ must already be
         float vectors of sizes nq, nv (Pinocchio raises TypeError/ValueError otherwise).
         """
-        self.dynamics_updater()(q, v)
-
-    def dynamics_updater(self):
-        """:meth:`update_dynamics` as a function (q, q̇) → None bound to this model and data.
-
-        For a control loop: it saves the attribute look-ups of a method call.
-        """
-        m, d = self.model, self.data
-        crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-
-        def update(q, v):
-            crba(m, d, q)
-            coriolis(m, d, q, v)
-            gravity(m, d, q)
-        return update
+        pin.crba(self.model, self.data, q)
+        pin.computeCoriolisMatrix(self.model, self.data, q, v)
+        pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def dynamics_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Views (M, C, G) into the data :meth:`update_dynamics` fills, overwritten each call.
@@ -402,15 +390,8 @@ class Robot:
         """
         return self.data.M, self.data.C, self.data.g
 
-    def update_forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
-        """Fill q̈ = M⁻¹ (τ − C q̇ − G) by ABA in the robot's data; see :meth:`acceleration_view`.
-
-        No input checks and no copy: the simulator's RK4 stages (SPEC §8).
-        """
-        pin.aba(self.model, self.data, q, v, tau)
-
     def acceleration_view(self) -> np.ndarray:
-        """View of q̈ (nv,) in the data :meth:`update_forward_dynamics` fills."""
+        """View of q̈ (nv,) in the data ``pin.aba`` fills (the simulator's RK4 stages)."""
         return self.data.ddq
 
 

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from absmc.controllers.base import Controller
 from absmc.disturbances import Disturbance
@@ -119,10 +120,12 @@ class _RK4:
         if self.vector_space:
             from absmc.controllers.base import compiled_kernels
 
-            self._stage = compiled_kernels().rk4_stage
+            kernels = compiled_kernels()
+            self._stage = kernels.entry_point(kernels.rk4_stage)
             self._r = np.zeros((9, plant.nv))
             self._tau_d = np.zeros(plant.nv)
             self._a = plant.acceleration_view()
+            self._q_s, self._v_s = self._r[0], self._r[1]  # the state each stage evaluates
 
     def step(self, q, v, tau, t, h, d_first=None):
         """(q, q̇) after one RK4 step of h [s] from time t [s], and whether it is finite.
@@ -131,18 +134,27 @@ class _RK4:
         """
         if not self.vector_space:
             return self._step_manifold(q, v, tau, t, h, d_first)
-        plant, dist, r, a = self.plant, self.disturbance, self._r, self._a
-        times = (t, t + 0.5 * h, t + 0.5 * h, t + h)
-        qs, vs = q, v
-        for stage in range(4):
-            if dist is None:
-                tau_d = tau
-            else:
-                d = d_first if stage == 0 and d_first is not None else dist(times[stage], qs, vs)
-                tau_d = np.add(tau, d, out=self._tau_d)
-            plant.update_forward_dynamics(qs, vs, tau_d)
-            ok = self._stage(stage, h, q, v, a, r, self.velocity_bound)
-            qs, vs = r[0], r[1]
+        plant, dist, r, stage = self.plant, self.disturbance, self._r, self._stage
+        aba, m, data, a, bound = pin.aba, plant.model, plant.data, self._a, self.velocity_bound
+        q_s, v_s = self._q_s, self._v_s
+        if dist is None:
+            aba(m, data, q, v, tau)
+            stage(0, h, q, v, a, r, bound)
+            aba(m, data, q_s, v_s, tau)
+            stage(1, h, q, v, a, r, bound)
+            aba(m, data, q_s, v_s, tau)
+            stage(2, h, q, v, a, r, bound)
+            aba(m, data, q_s, v_s, tau)
+            ok = stage(3, h, q, v, a, r, bound)
+        else:
+            tau_d = self._tau_d
+            for i, ts in enumerate((t, t + 0.5 * h, t + 0.5 * h, t + h)):
+                if i == 0:
+                    d = dist(ts, q, v) if d_first is None else d_first
+                    aba(m, data, q, v, np.add(tau, d, out=tau_d))
+                else:
+                    aba(m, data, q_s, v_s, np.add(tau, dist(ts, q_s, v_s), out=tau_d))
+                ok = stage(i, h, q, v, a, r, bound)
         return r[7].copy(), r[8].copy(), ok
 
     def _step_manifold(self, q, v, tau, t, h, d_first):
@@ -224,30 +236,36 @@ def simulate(
     limit = _torque_limit(plant, torque_limit)
 
     n_steps = int(round(duration / h))
-    q_d, v_d, a_d = reference(0.0)
-    q = model.check_q(q_d if q0 is None else q0, "q0").copy()
+    rows = n_steps + 1
+    t_rec = h * np.arange(rows)
+    rec = {name: np.empty((rows, n)) for name, n in (
+        ("q", model.nq), ("v", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
+        ("d", model.nv), ("d_hat", model.nv), ("D_hat", model.nv))}
+    rec["q_ref"], rec["v_ref"], rec["a_ref"] = reference.sample(t_rec, model.nq, model.nv)
+    q = model.check_q(rec["q_ref"][0] if q0 is None else q0, "q0").copy()
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
     stream = None if sensor is None or sensor.ideal else sensor.stream(model)
     controller.reset(q, v)
+    # d̂ and D̂ as buffers the controller updates in place, else read after each step
+    live = controller.estimate_buffers()
+    if live is not None:
+        for name, buffer in zip(("d_hat", "D_hat"), live, strict=True):
+            if buffer is None:
+                rec[name][:] = np.nan
 
-    rows = n_steps + 1
-    rec = {name: np.empty((rows, n)) for name, n in (
-        ("q", model.nq), ("v", model.nv), ("q_ref", model.nq), ("v_ref", model.nv),
-        ("a_ref", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
-        ("d", model.nv), ("d_hat", model.nv), ("D_hat", model.nv))}
-    t_rec = h * np.arange(rows)
     violations = 0
     hs = h / int(substeps)
     report_every = max(1, rows // 100)
     rk4 = _RK4(plant, disturbance, velocity_bound)
     zero = np.zeros(model.nv)
-    for k in range(rows):
-        t = t_rec[k]
-        q_d, v_d, a_d = reference(t)
+    rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
+        "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
+    q_ref, v_ref, a_ref = rec["q_ref"], rec["v_ref"], rec["a_ref"]
+    for k, t in enumerate(t_rec.tolist()):
         if stream is None:
-            tau = controller(q, v, q_d, v_d, a_d)
+            tau = controller(q, v, q_ref[k], v_ref[k], a_ref[k])
         else:
-            tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
+            tau = controller(*stream.measure(q, v), q_ref[k], v_ref[k], a_ref[k])
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])
@@ -259,22 +277,26 @@ def simulate(
                 violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
         d = zero if disturbance is None else _checked_disturbance(disturbance(t, q, v), t, model)
-        rec["q"][k], rec["v"][k] = q, v
-        rec["q_ref"][k], rec["v_ref"][k], rec["a_ref"][k] = q_d, v_d, a_d
-        rec["tau"][k], rec["tau_applied"][k], rec["d"][k] = tau, tau_applied, d
-        d_hat, D_hat = controller.d_hat, controller.D_hat
-        rec["d_hat"][k] = np.nan if d_hat is None else d_hat
-        rec["D_hat"][k] = np.nan if D_hat is None else D_hat
+        rec_q[k], rec_v[k] = q, v
+        rec_tau[k], rec_applied[k], rec_d[k] = tau, tau_applied, d
+        if live is None:
+            d_hat, D_hat = controller.d_hat, controller.D_hat
+            rec_dh[k] = np.nan if d_hat is None else d_hat
+            rec_Dh[k] = np.nan if D_hat is None else D_hat
+        else:
+            if live[0] is not None:
+                rec_dh[k] = live[0]
+            if live[1] is not None:
+                rec_Dh[k] = live[1]
         if k == n_steps:
             break
-        q_k, v_k = q, v
         for i in range(int(substeps)):
             q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None)
-        if not ok:
-            if disturbance is not None:  # name a non-finite disturbance as the cause
-                for ts in t + hs * np.arange(0.5, int(substeps) + 0.25, 0.5):  # RK4 stage times
-                    _checked_disturbance(disturbance(ts, q_k, v_k), ts, model)
-            _check_state(plant, q, v, t + h, velocity_bound)
+            if not ok:
+                if disturbance is not None:  # name a non-finite disturbance as the cause
+                    for ts in t + hs * np.arange(0.5, i + 1.25, 0.5):  # RK4 stage times
+                        _checked_disturbance(disturbance(ts, rec_q[k], rec_v[k]), ts, model)
+                _check_state(plant, q, v, t + h, velocity_bound)  # the period's end
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:

@@ -154,3 +154,25 @@ def test_function_reference():
 def test_reference_is_abstract():
     with pytest.raises(TypeError):
         Reference()
+
+
+@pytest.mark.parametrize("make", [
+    lambda arm: paper_reference(),
+    lambda arm: SinusoidReference([0.1, 0.3], [1.0, 2.5], center=[0.2, -0.1], phase=[0.0, 0.7]),
+    lambda arm: SinusoidReference(0.2, 1.1, robot=arm),  # continuous joint: sample by sample
+    lambda arm: FunctionReference(lambda t: np.sin([t, 2 * t]), lambda t: np.cos([t, t]),
+                                  lambda t: -np.sin([t, t])),
+])
+def test_sample_gives_what_calls_give_bit_for_bit(make, wheel_arm):
+    ref = make(wheel_arm)
+    times = 1e-3 * np.arange(2001)
+    nq = 3 if getattr(ref, "robot", None) is wheel_arm else 2
+    rows = ref.sample(times, nq, 2)
+    for k in (0, 1, 777, 2000):
+        for got, want in zip(rows, ref(times[k]), strict=True):
+            np.testing.assert_array_equal(got[k], want)
+
+
+def test_sample_refuses_a_robot_of_another_size():
+    with pytest.raises(ShapeError, match="nq=2, nv=2; expected nq=6, nv=6"):
+        paper_reference().sample(np.zeros(3), 6, 6)

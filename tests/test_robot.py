@@ -188,6 +188,17 @@ def test_results_are_copies_not_views_of_pinocchio_data(paper):
     np.testing.assert_array_equal(n1, n1c)
 
 
+def test_update_dynamics_fills_the_views_in_place(ur5):
+    M, C, G = ur5.dynamics_views()
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q, v = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+        ur5.update_dynamics(q, v)
+        np.testing.assert_allclose(np.triu(M), np.triu(ur5.mass_matrix(q)), atol=1e-12)
+        np.testing.assert_allclose(C, ur5.coriolis_matrix(q, v), atol=1e-12)
+        np.testing.assert_allclose(G, ur5.gravity(q), atol=1e-12)
+
+
 def test_copy_is_independent(paper):
     other = paper.copy()
     assert other.model is not paper.model and other.data is not paper.data

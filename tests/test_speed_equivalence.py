@@ -154,3 +154,22 @@ def test_bad_input_leaves_the_state_untouched():
     np.testing.assert_array_equal(a(*args), b(*args))
     np.testing.assert_array_equal(a.D_hat, b.D_hat)
     np.testing.assert_array_equal(a.d_hat, b.d_hat)
+
+
+@pytest.mark.parametrize("name", ["smc", "absmc", "ndo_absmc"])
+def test_estimate_buffers_are_what_the_properties_say(name):
+    robot = absmc.load_robot("ur5")
+    ctrl = absmc.make_controller(name, robot, absmc.Gains.for_robot(robot))
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-0.5, 0.5, (5, 6))
+    ctrl.reset(x[0])
+    buffers = ctrl.estimate_buffers()
+    for _ in range(4):
+        tau = ctrl(*x)
+        np.testing.assert_array_equal(ctrl.tau, tau)
+        for buffer, value in zip(buffers, (ctrl.d_hat, ctrl.D_hat), strict=True):
+            if value is None:
+                assert buffer is None
+            else:
+                np.testing.assert_array_equal(buffer, value)
+    assert all(b is None or np.any(b != 0) for b in buffers)  # they did move

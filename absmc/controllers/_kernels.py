@@ -59,6 +59,20 @@ _mat = nb.float64[:, :]
 _mat3 = nb.float64[:, :, :]
 
 
+def entry_point(kernel):
+    """The compiled function behind a kernel with one fixed signature.
+
+    Calling it skips numba's per-call type dispatch (about 0.4 µs of a 14-argument
+    call); an argument of the wrong type still raises TypeError. The dispatcher itself
+    when numba does not expose the entry point.
+    """
+    try:
+        (compiled,) = kernel.overloads.values()
+        return compiled.entry_point
+    except (AttributeError, ValueError):
+        return kernel
+
+
 # ---------------------------------------------------------------------------- helpers
 @nb.njit(**_JIT)
 def _finite_of_size(x, n):
@@ -249,14 +263,21 @@ def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
     every = int(os[OS_EVERY])
     count = int(os[OS_COUNT])
     if every > 0 and count % every == 0:
+        # ‖A‖₂ ≤ ‖A‖_F and λmax(M) ≤ ‖M‖_F: the eigenvalues only when they could raise a sup
         A, Z = om[OM_A], om[OM_Z]
+        fro_a = 0.0
+        fro_m = 0.0
         for i in range(n):
             for j in range(n):
                 A[i, j] = C[i, j] + C[j, i]
-        mdot_norm, _ = _symmetric_eig_extremes(A, Z)
-        _, m_max = _symmetric_eig_extremes(M, Z)
-        os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
-        os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
+                fro_a += A[i, j] * A[i, j]
+                fro_m += M[i, j] * M[i, j]
+        if math.sqrt(fro_a) > os[OS_MDOT_SUP]:
+            mdot_norm, _ = _symmetric_eig_extremes(A, Z)
+            os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
+        if math.sqrt(fro_m) > os[OS_MMAX_SUP]:
+            _, m_max = _symmetric_eig_extremes(M, Z)
+            os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
     os[OS_COUNT] = count + 1
     os[OS_HAS_PREV] = 1.0
 
@@ -377,7 +398,7 @@ def smc_law(v, a_d, C, G, w, wm, cs):
 
 
 # ---------------------------------------------------------------------------- simulator
-@nb.njit(**_JIT)
+@nb.njit(nb.boolean(nb.int64, nb.float64, _vec, _vec, _vec, _mat, nb.float64), **_JIT)
 def rk4_stage(stage, h, q, v, a, r, velocity_bound):
     """Advance classical RK4 on a vector space (q ⊕ dq = q + dq) past one stage's q̈ = ``a``.
 
@@ -385,6 +406,7 @@ def rk4_stage(stage, h, q, v, a, r, velocity_bound):
     ``r`` rows: 0 q_s, 1 q̇_s (the state of the next stage), 2 q̇₂, 3 q̇₃, 4 a₁, 5 a₂, 6 a₃,
     7 q_next, 8 q̇_next. After stage 3 (the last), rows 7 and 8 hold the step's result and
     the return value says whether it is finite with every |q̇_i| ≤ ``velocity_bound``.
+    q and q̇ may be rows 7 and 8 themselves (entry i is read before it is written).
     """
     n = v.shape[0]
     if stage == 0:

@@ -86,6 +86,12 @@ class AdaptiveBacksteppingSMC(CompiledController):
         """The adaptive estimate D̂ (nv,) in [N·m] used at the next step."""
         return self._w[self._k.D_HAT].copy()
 
+    def estimate_buffers(self):
+        """d̂ and D̂ in the kernel's buffers when the whole step runs compiled."""
+        if self._run is None:
+            return None
+        return (None if self.observer is None else self.observer.d_hat), self._w[self._k.D_HAT]
+
 
 class ABSMC(AdaptiveBacksteppingSMC):
     """Adaptive backstepping SMC with sgn(s) and no observer: the paper's second method."""

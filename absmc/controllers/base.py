@@ -5,6 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
+import pinocchio as pin
 
 from absmc.errors import ConfigurationError, ControllerStateError
 from absmc.gains import Gains
@@ -113,6 +114,15 @@ class Controller(ABC):
         """The adaptive estimate D̂ (nv,) in [N·m], or ``None`` without adaptation."""
         return None
 
+    def estimate_buffers(self) -> tuple[np.ndarray | None, np.ndarray | None] | None:
+        """(d̂, D̂) as buffers each step updates in place, for a recorder; or ``None``.
+
+        The buffers stay valid until the next reset; an entry is ``None`` for an estimate the
+        controller does not have. ``None`` in all: read :attr:`d_hat` and :attr:`D_hat`
+        after each step instead.
+        """
+        return None
+
 
 def compiled_kernels():
     """The module of compiled kernels; numba is imported with it, on first use only."""
@@ -169,32 +179,44 @@ class CompiledController(Controller):
         run = self._run
         if run is None:  # before reset, or the generic path
             return super().__call__(q, v, q_d, v_d, a_d)
-        try:
-            status = run(q, v, q_d, v_d, a_d)
-        except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
-            status = self._k.BAD_INPUT
-        if status != self._k.OK:
-            run(*self._checked(q, v, q_d, v_d, a_d))  # converts, or raises for bad inputs
-        self._tau_prev = self.tau = self._tau
-        return self._tau.copy()
+        return run(q, v, q_d, v_d, a_d)
 
     step = __call__
 
     def _fast_step(self):
-        """The step as a closure over the buffers: Pinocchio's passes, then the kernel."""
-        kernel, state = self._kernel_and_state()
-        update = self.robot.dynamics_updater()
-        if self.robot.is_vector_space:
-            def run(q, v, q_d, v_d, a_d):
-                update(q, v)
-                return kernel(q, v, q_d, v_d, a_d, *state)
-        else:
-            difference, z1 = self.robot.difference, self._w[self._k.Z1]
+        """The whole period as one closure over the buffers.
 
-            def run(q, v, q_d, v_d, a_d):
+        Pinocchio's three passes (:meth:`Robot.update_dynamics`, inlined), the kernel
+        (called at its entry point), τ's copy. τ lives in the work buffer, so ``self.tau``
+        (and τ_{k−1}) is that buffer itself.
+        """
+        kernel, state = self._kernel_and_state()
+        kernel = self._k.entry_point(kernel)
+        M, C, G, w, wm, cs, *rest = state
+        robot = self.robot
+        m, d = robot.model, robot.data
+        crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+        tau, ok, checked = self._tau, self._k.OK, self._checked
+        self._tau_prev = self.tau = tau
+        vector_space = robot.is_vector_space
+        difference, z1 = robot.difference, self._w[self._k.Z1]
+
+        def passes(q, v, q_d, v_d, a_d):
+            if not vector_space:
                 z1[:] = difference(q_d, q)
-                update(q, v)
-                return kernel(q, v, q_d, v_d, a_d, *state)
+            crba(m, d, q)
+            coriolis(m, d, q, v)
+            gravity(m, d, q)
+            return kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, *rest)
+
+        def run(q, v, q_d, v_d, a_d):
+            try:
+                status = passes(q, v, q_d, v_d, a_d)
+            except (TypeError, ValueError):
+                status = -1
+            if status != ok:
+                passes(*checked(q, v, q_d, v_d, a_d))
+            return tau.copy()
         return run
 
     @abstractmethod

@@ -26,6 +26,10 @@ class SMC(CompiledController):
     def _reset_state(self) -> None:
         pass
 
+    def estimate_buffers(self):
+        """No observer and no adaptive estimate (on the compiled path)."""
+        return None if self._run is None else (None, None)
+
     def _kernel_and_state(self) -> tuple:
         M, C, G = self.robot.dynamics_views()
         return self._k.smc_step, (M, C, G, self._w, self._wm, self._cs)
