@@ -23,9 +23,24 @@ def _finite(name: str, value) -> np.ndarray:
 class Disturbance(ABC):
     """A joint-space disturbance d(t, q, q̇) in [N·m]."""
 
+    #: Whether d depends on t alone (not on q, q̇); then :meth:`sample` gives it ahead.
+    time_only: bool = False
+
     @abstractmethod
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """D at time t [s] and state (q, q̇): an array shaped like v."""
+
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
+        """D at each of ``times`` [s] (N,) as an (N, nv) array, for a time-only disturbance.
+
+        One call per time here; the time-only disturbances of this module vectorise it.
+        The simulator samples ahead this way (SPEC §8).
+        """
+        if not self.time_only:
+            raise ConfigurationError(f"{type(self).__name__} depends on the state: call it")
+        v = np.zeros(nv)
+        return np.array([self(t, None, v) for t in np.asarray(times, dtype=float).tolist()]
+                        ).reshape(len(times), nv)
 
     def __add__(self, other: Disturbance) -> Disturbance:
         if not isinstance(other, Disturbance):
@@ -40,6 +55,18 @@ class SumOfDisturbances(Disturbance):
         self.terms: tuple[Disturbance, ...] = ()
         for term in terms:
             self.terms += term.terms if isinstance(term, SumOfDisturbances) else (term,)
+
+    @property
+    def time_only(self) -> bool:
+        """Whether every term depends on t alone."""
+        return all(term.time_only for term in self.terms)
+
+    def sample(self, times, nv):
+        """Sum of the terms' samples."""
+        out = np.zeros((len(times), nv))
+        for term in self.terms:
+            out += term.sample(times, nv)
+        return out
 
     def __call__(self, t, q, v):
         """Sum of the terms."""
@@ -65,10 +92,17 @@ class ViscousFriction(Disturbance):
 class SinusoidDisturbance(Disturbance):
     """d = a sin(ω t + φ): a [N·m], ω [rad/s], φ [rad]; each scalar or (nv,)."""
 
+    time_only = True
+
     def __init__(self, amplitude, omega, phase=0.0):
         self.amplitude = _finite("amplitude", amplitude)
         self.omega = _finite("omega", omega)
         self.phase = _finite("phase", phase)
+
+    def sample(self, times, nv):
+        """A sin(ω t + φ) at each time, vectorised."""
+        arg = self.omega * np.asarray(times, dtype=float)[:, None] + self.phase
+        return np.broadcast_to(self.amplitude * np.sin(arg), (len(times), nv)).copy()
 
     def __call__(self, t, q, v):
         """A sin(ω t + φ)."""
@@ -79,8 +113,14 @@ class SinusoidDisturbance(Disturbance):
 class ConstantDisturbance(Disturbance):
     """d = d0, scalar or (nv,) in [N·m]."""
 
+    time_only = True
+
     def __init__(self, value):
         self.value = _finite("value", value)
+
+    def sample(self, times, nv):
+        """D0 at each time."""
+        return np.broadcast_to(self.value, (len(times), nv)).astype(float)
 
     def __call__(self, t, q, v):
         """d0."""
@@ -90,9 +130,16 @@ class ConstantDisturbance(Disturbance):
 class StepDisturbance(Disturbance):
     """d = d0 for t ≥ t0, 0 before; d0 scalar or (nv,) in [N·m], t0 in [s]."""
 
+    time_only = True
+
     def __init__(self, value, t0: float):
         self.value = _finite("value", value)
         self.t0 = float(_finite("t0", t0))
+
+    def sample(self, times, nv):
+        """D0 at the times ≥ t0, 0 before."""
+        on = np.asarray(times, dtype=float)[:, None] >= self.t0
+        return np.where(on, np.broadcast_to(self.value, (len(times), nv)), 0.0)
 
     def __call__(self, t, q, v):
         """d0 after t0."""
@@ -126,6 +173,13 @@ class SmoothRandomDisturbance(Disturbance):
         self.amplitudes = rng.uniform(*amplitude, size=(n_terms, nv)) * _finite("scale", scale)
         self.omegas = rng.uniform(*omega, size=(n_terms, nv))
         self.phases = rng.uniform(0.0, 2 * np.pi, size=(n_terms, nv))
+
+    time_only = True
+
+    def sample(self, times, nv):
+        """Σ a_i sin(ω_i t + φ_i) per joint at each time, vectorised."""
+        arg = self.omegas * np.asarray(times, dtype=float)[:, None, None] + self.phases
+        return (self.amplitudes * np.sin(arg)).sum(axis=1)
 
     def __call__(self, t, q, v):
         """Σ a_i sin(ω_i t + φ_i) per joint."""

@@ -23,6 +23,7 @@ import pinocchio as pin
 from absmc.controllers.base import Controller
 from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, ShapeError
+from absmc.forcing import Forcing
 from absmc.references import Reference
 from absmc.robot import Robot
 from absmc.sensors import Sensor
@@ -106,15 +107,18 @@ class SimulationResult:
 class _RK4:
     """Classical RK4 steps of the plant under a held torque τ and the disturbance d.
 
+    d at a stage is the state part d_s(t, q, q̇) plus the time-only part sampled ahead
+    (:class:`absmc.forcing.Forcing`).
+
     Args:
         plant: The simulated robot.
-        disturbance: d(t, q, q̇), or ``None``.
+        state_part: d_s(t, q, q̇), or ``None``.
         velocity_bound: |q̇_i| above this [rad/s] makes :meth:`step` report a bad state.
     """
 
-    def __init__(self, plant: Robot, disturbance: Disturbance | None, velocity_bound: float):
+    def __init__(self, plant: Robot, state_part: Disturbance | None, velocity_bound: float):
         self.plant = plant
-        self.disturbance = disturbance
+        self.disturbance = state_part
         self.velocity_bound = float(velocity_bound)
         self.vector_space = plant.is_vector_space
         if self.vector_space:
@@ -127,17 +131,18 @@ class _RK4:
             self._a = plant.acceleration_view()
             self._q_s, self._v_s = self._r[0], self._r[1]  # the state each stage evaluates
 
-    def step(self, q, v, tau, t, h, d_first=None):
+    def step(self, q, v, tau, t, h, d_first=None, d_time=None):
         """(q, q̇) after one RK4 step of h [s] from time t [s], and whether it is finite.
 
-        ``d_first`` is d(t, q, q̇) when the caller has it already.
+        ``d_first`` is the whole d(t, q, q̇) when the caller has it already; ``d_time``
+        (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``.
         """
         if not self.vector_space:
-            return self._step_manifold(q, v, tau, t, h, d_first)
+            return self._step_manifold(q, v, tau, t, h, d_first, d_time)
         plant, dist, r, stage = self.plant, self.disturbance, self._r, self._stage
         aba, m, data, a, bound = pin.aba, plant.model, plant.data, self._a, self.velocity_bound
         q_s, v_s = self._q_s, self._v_s
-        if dist is None:
+        if dist is None and d_time is None:
             aba(m, data, q, v, tau)
             stage(0, h, q, v, a, r, bound)
             aba(m, data, q_s, v_s, tau)
@@ -149,33 +154,51 @@ class _RK4:
         else:
             tau_d = self._tau_d
             for i, ts in enumerate((t, t + 0.5 * h, t + 0.5 * h, t + h)):
-                if i == 0:
-                    d = dist(ts, q, v) if d_first is None else d_first
-                    aba(m, data, q, v, np.add(tau, d, out=tau_d))
+                if i == 0 and d_first is not None:
+                    aba(m, data, q, v, np.add(tau, d_first, out=tau_d))
                 else:
-                    aba(m, data, q_s, v_s, np.add(tau, dist(ts, q_s, v_s), out=tau_d))
+                    self._load(tau_d, tau, ts, q if i == 0 else q_s, v if i == 0 else v_s,
+                               d_time, _TIME_ROW[i])
+                    aba(m, data, q if i == 0 else q_s, v if i == 0 else v_s, tau_d)
                 ok = stage(i, h, q, v, a, r, bound)
         return r[7].copy(), r[8].copy(), ok
 
-    def _step_manifold(self, q, v, tau, t, h, d_first):
-        plant, dist = self.plant, self.disturbance
+    def _load(self, out, tau, t, q, v, d_time, row):
+        """Out = τ + d_s(t, q, q̇) + the time-only part's ``row``."""
+        if self.disturbance is None:
+            np.add(tau, d_time[row], out=out)
+        else:
+            np.add(tau, self.disturbance(t, q, v), out=out)
+            if d_time is not None:
+                out += d_time[row]
 
-        def accel(tq, qq, vv, d=None):
-            if d is None:
-                d = dist(tq, qq, vv) if dist is not None else 0.0
-            return plant.forward_dynamics(qq, vv, tau + d)
+    def _step_manifold(self, q, v, tau, t, h, d_first, d_time):
+        plant = self.plant
+        tau_d = np.empty(plant.nv)
 
-        a1 = accel(t, q, v, d_first)
+        def accel(i, tq, qq, vv):
+            if i == 0 and d_first is not None:
+                return plant.forward_dynamics(qq, vv, tau + d_first)
+            if self.disturbance is None and d_time is None:
+                return plant.forward_dynamics(qq, vv, tau)
+            self._load(tau_d, tau, tq, qq, vv, d_time, _TIME_ROW[i])
+            return plant.forward_dynamics(qq, vv, tau_d)
+
+        a1 = accel(0, t, q, v)
         q2, v2 = plant.integrate(q, 0.5 * h * v), v + 0.5 * h * a1
-        a2 = accel(t + 0.5 * h, q2, v2)
+        a2 = accel(1, t + 0.5 * h, q2, v2)
         q3, v3 = plant.integrate(q, 0.5 * h * v2), v + 0.5 * h * a2
-        a3 = accel(t + 0.5 * h, q3, v3)
+        a3 = accel(2, t + 0.5 * h, q3, v3)
         q4, v4 = plant.integrate(q, h * v3), v + h * a3
-        a4 = accel(t + h, q4, v4)
+        a4 = accel(3, t + h, q4, v4)
         q_next = plant.integrate(q, h / 6.0 * (v + 2 * v2 + 2 * v3 + v4))
         v_next = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         ok = bool(np.all(np.isfinite(q_next)) and np.all(np.abs(v_next) <= self.velocity_bound))
         return q_next, v_next, ok
+
+
+#: Row of the time-only part (at t, t + h/2, t + h) that each RK4 stage takes.
+_TIME_ROW = (0, 1, 1, 2)
 
 
 def simulate(
@@ -256,7 +279,9 @@ def simulate(
     violations = 0
     hs = h / int(substeps)
     report_every = max(1, rows // 100)
-    rk4 = _RK4(plant, disturbance, velocity_bound)
+    forcing = (None if disturbance is None else
+               Forcing(disturbance, t_rec, h, substeps, model.dof_joint_names))
+    rk4 = _RK4(plant, None if forcing is None else forcing.state, velocity_bound)
     zero = np.zeros(model.nv)
     rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
         "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
@@ -276,7 +301,11 @@ def simulate(
             if over.any():
                 violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
-        d = zero if disturbance is None else _checked_disturbance(disturbance(t, q, v), t, model)
+        if forcing is None:
+            d, d_time = zero, None
+        else:
+            d = _checked_disturbance(forcing.at_sample(k, t, q, v), t, model)
+            d_time = forcing.period(k)
         rec_q[k], rec_v[k] = q, v
         rec_tau[k], rec_applied[k], rec_d[k] = tau, tau_applied, d
         if live is None:
@@ -291,7 +320,8 @@ def simulate(
         if k == n_steps:
             break
         for i in range(int(substeps)):
-            q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None)
+            q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None,
+                                None if d_time is None else d_time[i])
             if not ok:
                 if disturbance is not None:  # name a non-finite disturbance as the cause
                     for ts in t + hs * np.arange(0.5, i + 1.25, 0.5):  # RK4 stage times

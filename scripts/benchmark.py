@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 import absmc
+from absmc.forcing import Forcing
 from absmc.paper import PaperScenario
 from absmc.simulate import _RK4
 from absmc.track import TrackScenario
@@ -127,13 +128,21 @@ def bench_robot(name: str, rounds: int) -> dict:
     for label, (disturbance, substeps) in settings.items():
         ctrl = absmc.make_controller("ndo_absmc", robot, gains)
         ctrl.reset(q, v)
-        rk4 = _RK4(robot.copy(), disturbance, 1e3)
+        forcing = (None if disturbance is None else
+                   Forcing(disturbance, 1e-3 * np.arange(10001), 1e-3, substeps,
+                           robot.dof_joint_names))
+        rk4 = _RK4(robot.copy(), None if forcing is None else forcing.state, 1e3)
         hs = 1e-3 / substeps
 
-        def period(c=ctrl, rk4=rk4, hs=hs, substeps=substeps):
+        def period(c=ctrl, rk4=rk4, hs=hs, substeps=substeps, forcing=forcing):
+            # what absmc.simulate does in one period at sample k = 300 (t = 0.3 s)
             tau = c(*sample)
+            d = d_time = None
+            if forcing is not None:
+                d, d_time = forcing.at_sample(300, 0.3, q, v), forcing.period(300)
             for i in range(substeps):
-                rk4.step(q, v, tau, 0.3 + i * hs, hs)
+                rk4.step(q, v, tau, 0.3 + i * hs, hs, d if i == 0 else None,
+                         None if d_time is None else d_time[i])
 
         plant_aba = 4 * substeps * out["aba_us"]
         key = label.replace(" ", "_")

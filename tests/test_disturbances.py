@@ -168,3 +168,30 @@ def test_non_finite_parameters_are_refused(make):
 def test_disturbance_is_abstract():
     with pytest.raises(TypeError):
         Disturbance()
+
+
+@pytest.mark.parametrize("make", [
+    lambda: SinusoidDisturbance([2.0, 0.5, 1.0], [1.0, 3.0, 0.2], [0.0, 0.4, -1.0]),
+    lambda: SinusoidDisturbance(2.0, 1.0),
+    lambda: ConstantDisturbance([0.3, -0.2, 1.0]),
+    lambda: StepDisturbance(-0.7, 0.25),
+    lambda: SmoothRandomDisturbance(3, seed=4),
+    lambda: SinusoidDisturbance(1.0, 2.0) + SmoothRandomDisturbance(3, seed=1)
+    + StepDisturbance([1.0, 2.0, 3.0], 0.5),
+])
+def test_time_only_sample_is_what_calls_give(make):
+    d = make()
+    assert d.time_only
+    times = np.linspace(0.0, 1.0, 301)
+    rows = d.sample(times, 3)
+    assert rows.shape == (301, 3)
+    want = np.array([d(t, None, np.zeros(3)) for t in times])
+    np.testing.assert_allclose(rows, want, rtol=0, atol=1e-14)
+
+
+def test_state_dependent_disturbances_are_not_time_only():
+    friction = ViscousFriction(1.5)
+    assert not friction.time_only
+    assert not (friction + SinusoidDisturbance(1.0, 1.0)).time_only
+    with pytest.raises(ConfigurationError, match="depends on the state"):
+        friction.sample(np.zeros(2), 2)

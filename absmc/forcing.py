@@ -1,0 +1,89 @@
+"""The plant's disturbance over a simulation, with its time-only part sampled ahead.
+
+A disturbance is evaluated at every RK4 stage: 4 × substeps times per control period.
+The terms that depend on t alone (:attr:`Disturbance.time_only`: sinusoids, the smooth
+random signal, constants, steps) are sampled here for a block of periods at once,
+vectorised, at exactly the stage times the integrator uses; only the terms that depend on
+the state (friction) are called at each stage (SPEC §8).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from absmc.disturbances import Disturbance, SumOfDisturbances
+from absmc.errors import DivergenceError, ShapeError
+
+#: Control periods sampled ahead at a time.
+BLOCK = 1000
+
+
+class Forcing:
+    """d(t, q, q̇) at the samples and the RK4 stage times of a run.
+
+    The stage times of period k, substep i are t_i, t_i + h_s/2 and t_i + h_s with
+    t_i = t_k + i h_s (h_s = h / substeps), as :class:`absmc.simulate._RK4` uses them.
+
+    Args:
+        disturbance: The plant's disturbance.
+        times: The sample times t_k (N+1,) in [s].
+        h: Control period in [s].
+        substeps: RK4 steps per control period.
+        joint_names: Names of the velocity coordinates (nv,), for errors.
+    """
+
+    def __init__(self, disturbance: Disturbance, times: np.ndarray, h: float, substeps: int,
+                 joint_names: tuple[str, ...]):
+        terms = (disturbance.terms if isinstance(disturbance, SumOfDisturbances)
+                 else (disturbance,))
+        self.timed = [d for d in terms if getattr(d, "time_only", False)]
+        state = [d for d in terms if not getattr(d, "time_only", False)]
+        #: The terms that depend on the state, or ``None``.
+        self.state = (None if not state else state[0] if len(state) == 1
+                      else SumOfDisturbances(*state))
+        self.times = times
+        self.hs = h / int(substeps)
+        self.substeps = int(substeps)
+        self.joint_names = joint_names
+        self._first = 0
+        self._block: np.ndarray | None = None
+
+    def period(self, k: int) -> np.ndarray | None:
+        """The time-only part at period k's stage times, (substeps, 3, nv); ``None`` if none."""
+        if not self.timed:
+            return None
+        if self._block is None or not 0 <= k - self._first < len(self._block):
+            self._sample_block(k)
+        return self._block[k - self._first]
+
+    def at_sample(self, k: int, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """D at sample k (time t [s], state q, q̇): what the plant gets at the period's start."""
+        timed = self.period(k)
+        if self.state is None:
+            return timed[0, 0].copy()
+        d = np.asarray(self.state(t, q, v), dtype=float)
+        if d.shape != v.shape:
+            raise ShapeError(f"disturbance returned shape {d.shape} but the robot has "
+                             f"nv={v.size}")
+        return d if timed is None else d + timed[0, 0]
+
+    def _sample_block(self, k: int) -> None:
+        nv = len(self.joint_names)
+        t_k = self.times[k:k + BLOCK]
+        hs = self.hs
+        t_i = t_k[:, None] + (np.arange(self.substeps) * hs)[None, :]
+        stage_times = np.stack([t_i, t_i + 0.5 * hs, t_i + hs], axis=2).ravel()
+        d = np.zeros((stage_times.size, nv))
+        for term in self.timed:
+            part = np.asarray(term.sample(stage_times, nv), dtype=float)
+            if part.shape != d.shape:
+                raise ShapeError(f"{type(term).__name__}.sample returned shape {part.shape}, "
+                                 f"expected {d.shape}")
+            d += part
+        bad = ~np.isfinite(d)
+        if bad.any():
+            row, joint = np.argwhere(bad)[0]
+            raise DivergenceError(float(stage_times[row]), self.joint_names[joint],
+                                  "disturbance is not finite")
+        self._block = d.reshape(len(t_k), self.substeps, 3, nv)
+        self._first = k

@@ -1,0 +1,60 @@
+"""absmc.forcing: the time-only part sampled ahead at the RK4 stage times."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from absmc.disturbances import (
+    Disturbance,
+    SinusoidDisturbance,
+    SmoothRandomDisturbance,
+    ViscousFriction,
+    paper_disturbance,
+)
+from absmc.errors import DivergenceError
+from absmc.forcing import BLOCK, Forcing
+
+NAMES = ("j1", "j2", "j3")
+
+
+def test_stage_values_are_the_disturbance_at_the_stage_times():
+    d = SinusoidDisturbance([2.0, 1.0, 0.5], [1.0, 2.0, 7.0]) + SmoothRandomDisturbance(3, 2)
+    h, substeps = 1e-3, 3
+    times = h * np.arange(2 * BLOCK + 5)
+    forcing = Forcing(d, times, h, substeps, NAMES)
+    assert forcing.state is None
+    hs = h / substeps
+    for k in (0, 1, BLOCK - 1, BLOCK, BLOCK + 1, 2 * BLOCK + 4, 3):  # across blocks, and back
+        block = forcing.period(k)
+        assert block.shape == (substeps, 3, 3)
+        for i in range(substeps):
+            t_i = times[k] + i * hs
+            for row, t in enumerate((t_i, t_i + 0.5 * hs, t_i + hs)):
+                np.testing.assert_allclose(block[i, row], d(t, None, np.zeros(3)), atol=1e-14)
+
+
+def test_state_terms_are_called_and_time_terms_sampled():
+    d = paper_disturbance(0, 3)
+    times = 1e-3 * np.arange(50)
+    forcing = Forcing(d, times, 1e-3, 2, NAMES)
+    assert isinstance(forcing.state, ViscousFriction) and len(forcing.timed) == 2
+    q, v = np.zeros(3), np.array([0.3, -1.0, 2.0])
+    np.testing.assert_allclose(forcing.at_sample(7, times[7], q, v), d(times[7], q, v),
+                               atol=1e-14)
+
+
+class _BlowsUp(Disturbance):
+    time_only = True
+
+    def __call__(self, t, q, v):
+        return np.where(np.array([False, t > 0.5, False]), np.nan, 1.0)
+
+
+def test_a_non_finite_time_only_term_names_its_time_and_joint():
+    forcing = Forcing(_BlowsUp(), 1e-3 * np.arange(1001), 1e-3, 1, NAMES)
+    with pytest.raises(DivergenceError) as info:
+        forcing.period(0)
+    assert info.value.joint == "j2"
+    assert info.value.time == pytest.approx(0.5005, abs=1e-3)
+    assert "not finite" in str(info.value)
