@@ -83,10 +83,11 @@ class ViscousFriction(Disturbance):
 
     def __init__(self, coefficient):
         self.coefficient = _finite("coefficient", coefficient)
+        self._minus_k = -self.coefficient
 
     def __call__(self, t, q, v):
         """−k q̇."""
-        return -self.coefficient * v
+        return self._minus_k * v
 
 
 class SinusoidDisturbance(Disturbance):

@@ -135,7 +135,9 @@ class _RK4:
         """(q, q̇) after one RK4 step of h [s] from time t [s], and whether it is finite.
 
         ``d_first`` is the whole d(t, q, q̇) when the caller has it already; ``d_time``
-        (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``.
+        (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. On a vector space
+        the new q, q̇ are rows of a buffer that the next step overwrites (and may take as
+        its q, q̇): copy them to keep them.
         """
         if not self.vector_space:
             return self._step_manifold(q, v, tau, t, h, d_first, d_time)
@@ -161,7 +163,7 @@ class _RK4:
                                d_time, _TIME_ROW[i])
                     aba(m, data, q if i == 0 else q_s, v if i == 0 else v_s, tau_d)
                 ok = stage(i, h, q, v, a, r, bound)
-        return r[7].copy(), r[8].copy(), ok
+        return r[7], r[8], ok
 
     def _load(self, out, tau, t, q, v, d_time, row):
         """Out = τ + d_s(t, q, q̇) + the time-only part's ``row``."""
@@ -269,6 +271,7 @@ def simulate(
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
     stream = None if sensor is None or sensor.ideal else sensor.stream(model)
     controller.reset(q, v)
+    rec["q"][0], rec["v"][0] = q, v
     # d̂ and D̂ as buffers the controller updates in place, else read after each step
     live = controller.estimate_buffers()
     if live is not None:
@@ -306,7 +309,6 @@ def simulate(
         else:
             d = _checked_disturbance(forcing.at_sample(k, t, q, v), t, model)
             d_time = forcing.period(k)
-        rec_q[k], rec_v[k] = q, v
         rec_tau[k], rec_applied[k], rec_d[k] = tau, tau_applied, d
         if live is None:
             d_hat, D_hat = controller.d_hat, controller.D_hat
@@ -327,6 +329,9 @@ def simulate(
                     for ts in t + hs * np.arange(0.5, i + 1.25, 0.5):  # RK4 stage times
                         _checked_disturbance(disturbance(ts, rec_q[k], rec_v[k]), ts, model)
                 _check_state(plant, q, v, t + h, velocity_bound)  # the period's end
+        # the state lives in the record from here on: its rows are never written again
+        rec_q[k + 1], rec_v[k + 1] = q, v
+        q, v = rec_q[k + 1], rec_v[k + 1]
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:
