@@ -279,15 +279,17 @@ def simulate(
             if buffer is None:
                 rec[name][:] = np.nan
 
+    if disturbance is None:
+        rec["d"][:] = 0.0
     violations = 0
+    n_sub = range(int(substeps))
     hs = h / int(substeps)
     report_every = max(1, rows // 100)
     forcing = (None if disturbance is None else
                Forcing(disturbance, t_rec, h, substeps, model.dof_joint_names))
     rk4 = _RK4(plant, None if forcing is None else forcing.state, velocity_bound)
-    zero = np.zeros(model.nv)
-    rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
-        "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
+    rec_q, rec_v, rec_tau, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
+        "q", "v", "tau", "d", "d_hat", "D_hat"))
     q_ref, v_ref, a_ref = rec["q_ref"], rec["v_ref"], rec["a_ref"]
     for k, t in enumerate(t_rec.tolist()):
         if stream is None:
@@ -298,18 +300,17 @@ def simulate(
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])
             raise DivergenceError(t, model.dof_joint_names[j], "controller torque is not finite")
-        tau_applied = tau
+        rec_tau[k] = tau_applied = tau
         if limit is not None:
             over = np.abs(tau) > limit
             if over.any():
                 violations += k < n_steps  # the last sample's torque is never applied
                 tau_applied = np.clip(tau, -limit, limit)
-        if forcing is None:
-            d, d_time = zero, None
-        else:
-            d = _checked_disturbance(forcing.at_sample(k, t, q, v), t, model)
+            rec["tau_applied"][k] = tau_applied
+        d = d_time = None
+        if forcing is not None:
+            rec_d[k] = d = _checked_disturbance(forcing.at_sample(k, t, q, v), t, model)
             d_time = forcing.period(k)
-        rec_tau[k], rec_applied[k], rec_d[k] = tau, tau_applied, d
         if live is None:
             d_hat, D_hat = controller.d_hat, controller.D_hat
             rec_dh[k] = np.nan if d_hat is None else d_hat
@@ -321,7 +322,7 @@ def simulate(
                 rec_Dh[k] = live[1]
         if k == n_steps:
             break
-        for i in range(int(substeps)):
+        for i in n_sub:
             q, v, ok = rk4.step(q, v, tau_applied, t + i * hs, hs, d if i == 0 else None,
                                 None if d_time is None else d_time[i])
             if not ok:
@@ -336,6 +337,8 @@ def simulate(
             progress(k / n_steps)
     if progress is not None:
         progress(1.0)
+    if limit is None:  # τ was applied as commanded
+        rec["tau_applied"][:] = rec["tau"]
     if model.is_vector_space:
         rec["z1"] = rec["q"] - rec["q_ref"]  # q ⊖ q_d
     else:
