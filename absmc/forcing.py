@@ -3,15 +3,16 @@
 A disturbance is evaluated at every RK4 stage: 4 × substeps times per control period.
 The terms that depend on t alone (:attr:`Disturbance.time_only`: sinusoids, the smooth
 random signal, constants, steps) are sampled here for a block of periods at once,
-vectorised, at exactly the stage times the integrator uses; only the terms that depend on
-the state (friction) are called at each stage (SPEC §8).
+vectorised, at exactly the stage times the integrator uses. Viscous friction (d = −k q̇)
+is added in a compiled loop; only other terms that depend on the state are called at each
+stage (SPEC §8).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from absmc.disturbances import Disturbance, SumOfDisturbances
+from absmc.disturbances import Disturbance, SumOfDisturbances, ViscousFriction
 from absmc.errors import DivergenceError, ShapeError
 
 #: Control periods sampled ahead at a time.
@@ -36,11 +37,21 @@ class Forcing:
                  joint_names: tuple[str, ...]):
         terms = (disturbance.terms if isinstance(disturbance, SumOfDisturbances)
                  else (disturbance,))
+        nv = len(joint_names)
         self.timed = [d for d in terms if getattr(d, "time_only", False)]
-        state = [d for d in terms if not getattr(d, "time_only", False)]
-        #: The terms that depend on the state, or ``None``.
+        viscous = [d for d in terms if type(d) is ViscousFriction]  # a subclass may not be linear
+        #: Σ k (nv,) of the viscous friction terms d = −k q̇ [N·m·s/rad].
+        self.viscous = sum((np.broadcast_to(d.coefficient, (nv,)) for d in viscous),
+                           np.zeros(nv))
+        state = [d for d in terms if not getattr(d, "time_only", False) and d not in viscous]
+        #: The other terms that depend on the state, or ``None``.
         self.state = (None if not state else state[0] if len(state) == 1
                       else SumOfDisturbances(*state))
+        from absmc.controllers.base import compiled_kernels
+
+        kernels = compiled_kernels()
+        self._add = kernels.entry_point(kernels.add_forcing)
+        self._zero = np.zeros(nv)
         self.times = times
         self.hs = h / int(substeps)
         self.substeps = int(substeps)
@@ -59,13 +70,23 @@ class Forcing:
     def at_sample(self, k: int, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """D at sample k (time t [s], state q, q̇): what the plant gets at the period's start."""
         timed = self.period(k)
-        if self.state is None:
-            return timed[0, 0].copy()
-        d = np.asarray(self.state(t, q, v), dtype=float)
-        if d.shape != v.shape:
-            raise ShapeError(f"disturbance returned shape {d.shape} but the robot has "
-                             f"nv={v.size}")
-        return d if timed is None else d + timed[0, 0]
+        d = np.empty(len(self.joint_names))
+        self._add(self._zero, self._zero if timed is None else timed[0, 0], self.viscous,
+                  np.ascontiguousarray(v, dtype=float), d)
+        if self.state is not None:
+            other = np.asarray(self.state(t, q, v), dtype=float)
+            if other.shape != d.shape:
+                raise ShapeError(f"disturbance returned shape {other.shape} but the robot has "
+                                 f"nv={d.size}")
+            d += other
+        return d
+
+    def load(self, out: np.ndarray, tau: np.ndarray, d_time: np.ndarray | None, t: float,
+             q: np.ndarray, v: np.ndarray) -> None:
+        """Out = τ + d(t, q, q̇) at an RK4 stage; ``d_time`` is the time-only part there."""
+        self._add(tau, self._zero if d_time is None else d_time, self.viscous, v, out)
+        if self.state is not None:
+            out += self.state(t, q, v)
 
     def _sample_block(self, k: int) -> None:
         nv = len(self.joint_names)

@@ -107,18 +107,18 @@ class SimulationResult:
 class _RK4:
     """Classical RK4 steps of the plant under a held torque τ and the disturbance d.
 
-    d at a stage is the state part d_s(t, q, q̇) plus the time-only part sampled ahead
-    (:class:`absmc.forcing.Forcing`).
+    d at a stage comes from :meth:`absmc.forcing.Forcing.load` (its time-only part
+    sampled ahead and passed in as ``d_time``).
 
     Args:
         plant: The simulated robot.
-        state_part: d_s(t, q, q̇), or ``None``.
+        forcing: The run's disturbance, or ``None``.
         velocity_bound: |q̇_i| above this [rad/s] makes :meth:`step` report a bad state.
     """
 
-    def __init__(self, plant: Robot, state_part: Disturbance | None, velocity_bound: float):
+    def __init__(self, plant: Robot, forcing: Forcing | None, velocity_bound: float):
         self.plant = plant
-        self.disturbance = state_part
+        self.forcing = forcing
         self.velocity_bound = float(velocity_bound)
         self.vector_space = plant.is_vector_space
         if self.vector_space:
@@ -141,10 +141,10 @@ class _RK4:
         """
         if not self.vector_space:
             return self._step_manifold(q, v, tau, t, h, d_first, d_time)
-        plant, dist, r, stage = self.plant, self.disturbance, self._r, self._stage
+        plant, forcing, r, stage = self.plant, self.forcing, self._r, self._stage
         aba, m, data, a, bound = pin.aba, plant.model, plant.data, self._a, self.velocity_bound
         q_s, v_s = self._q_s, self._v_s
-        if dist is None and d_time is None:
+        if forcing is None:
             aba(m, data, q, v, tau)
             stage(0, h, q, v, a, r, bound)
             aba(m, data, q_s, v_s, tau)
@@ -154,25 +154,16 @@ class _RK4:
             aba(m, data, q_s, v_s, tau)
             ok = stage(3, h, q, v, a, r, bound)
         else:
-            tau_d = self._tau_d
+            tau_d, load = self._tau_d, forcing.load
             for i, ts in enumerate((t, t + 0.5 * h, t + 0.5 * h, t + h)):
+                qs, vs = (q, v) if i == 0 else (q_s, v_s)
                 if i == 0 and d_first is not None:
-                    aba(m, data, q, v, np.add(tau, d_first, out=tau_d))
+                    np.add(tau, d_first, out=tau_d)
                 else:
-                    self._load(tau_d, tau, ts, q if i == 0 else q_s, v if i == 0 else v_s,
-                               d_time, _TIME_ROW[i])
-                    aba(m, data, q if i == 0 else q_s, v if i == 0 else v_s, tau_d)
+                    load(tau_d, tau, None if d_time is None else d_time[_TIME_ROW[i]], ts, qs, vs)
+                aba(m, data, qs, vs, tau_d)
                 ok = stage(i, h, q, v, a, r, bound)
         return r[7], r[8], ok
-
-    def _load(self, out, tau, t, q, v, d_time, row):
-        """Out = τ + d_s(t, q, q̇) + the time-only part's ``row``."""
-        if self.disturbance is None:
-            np.add(tau, d_time[row], out=out)
-        else:
-            np.add(tau, self.disturbance(t, q, v), out=out)
-            if d_time is not None:
-                out += d_time[row]
 
     def _step_manifold(self, q, v, tau, t, h, d_first, d_time):
         plant = self.plant
@@ -181,9 +172,10 @@ class _RK4:
         def accel(i, tq, qq, vv):
             if i == 0 and d_first is not None:
                 return plant.forward_dynamics(qq, vv, tau + d_first)
-            if self.disturbance is None and d_time is None:
+            if self.forcing is None:
                 return plant.forward_dynamics(qq, vv, tau)
-            self._load(tau_d, tau, tq, qq, vv, d_time, _TIME_ROW[i])
+            self.forcing.load(tau_d, tau, None if d_time is None else d_time[_TIME_ROW[i]],
+                              tq, qq, vv)
             return plant.forward_dynamics(qq, vv, tau_d)
 
         a1 = accel(0, t, q, v)
@@ -287,7 +279,7 @@ def simulate(
     report_every = max(1, rows // 100)
     forcing = (None if disturbance is None else
                Forcing(disturbance, t_rec, h, substeps, model.dof_joint_names))
-    rk4 = _RK4(plant, None if forcing is None else forcing.state, velocity_bound)
+    rk4 = _RK4(plant, forcing, velocity_bound)
     rec_q, rec_v, rec_tau, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
         "q", "v", "tau", "d", "d_hat", "D_hat"))
     q_ref, v_ref, a_ref = rec["q_ref"], rec["v_ref"], rec["a_ref"]
@@ -296,6 +288,7 @@ def simulate(
             tau = controller(q, v, q_ref[k], v_ref[k], a_ref[k])
         else:
             tau = controller(*stream.measure(q, v), q_ref[k], v_ref[k], a_ref[k])
+        tau = np.asarray(tau, dtype=float)  # a user controller's τ may be of another type
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])

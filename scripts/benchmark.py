@@ -131,7 +131,7 @@ def bench_robot(name: str, rounds: int) -> dict:
         forcing = (None if disturbance is None else
                    Forcing(disturbance, 1e-3 * np.arange(10001), 1e-3, substeps,
                            robot.dof_joint_names))
-        rk4 = _RK4(robot.copy(), None if forcing is None else forcing.state, 1e3)
+        rk4 = _RK4(robot.copy(), forcing, 1e3)
         hs = 1e-3 / substeps
 
         def period(c=ctrl, rk4=rk4, hs=hs, substeps=substeps, forcing=forcing):

@@ -38,10 +38,34 @@ def test_state_terms_are_called_and_time_terms_sampled():
     d = paper_disturbance(0, 3)
     times = 1e-3 * np.arange(50)
     forcing = Forcing(d, times, 1e-3, 2, NAMES)
-    assert isinstance(forcing.state, ViscousFriction) and len(forcing.timed) == 2
+    assert forcing.state is None and len(forcing.timed) == 2  # friction: compiled
+    np.testing.assert_array_equal(forcing.viscous, [1.5, 1.5, 1.5])
     q, v = np.zeros(3), np.array([0.3, -1.0, 2.0])
     np.testing.assert_allclose(forcing.at_sample(7, times[7], q, v), d(times[7], q, v),
                                atol=1e-14)
+    out = np.empty(3)
+    tau = np.array([1.0, 2.0, 3.0])
+    t_half = times[7] + 0.25e-3
+    forcing.load(out, tau, forcing.period(7)[0, 1], t_half, q, v)
+    np.testing.assert_allclose(out, tau + d(t_half, q, v), atol=1e-14)
+
+
+class _Quadratic(ViscousFriction):
+    """Not linear in q̇: a subclass is called, never folded into the compiled sum."""
+
+    def __call__(self, t, q, v):
+        return -self.coefficient * v * np.abs(v)
+
+
+def test_other_state_terms_are_called_at_each_stage():
+    d = _Quadratic(2.0) + ViscousFriction(1.0) + SinusoidDisturbance(1.0, 3.0)
+    forcing = Forcing(d, 1e-3 * np.arange(20), 1e-3, 1, NAMES)
+    assert isinstance(forcing.state, _Quadratic)
+    q, v = np.zeros(3), np.array([0.5, -2.0, 1.0])
+    out = np.empty(3)
+    forcing.load(out, np.zeros(3), forcing.period(4)[0, 2], 4e-3 + 1e-3, q, v)
+    np.testing.assert_allclose(out, d(5e-3, q, v), atol=1e-14)
+    np.testing.assert_allclose(forcing.at_sample(4, 4e-3, q, v), d(4e-3, q, v), atol=1e-14)
 
 
 class _BlowsUp(Disturbance):

@@ -398,6 +398,13 @@ def smc_law(v, a_d, C, G, w, wm, cs):
 
 
 # ---------------------------------------------------------------------------- simulator
+@nb.njit(nb.void(_vec, _vec, _vec, _vec, _vec), **_JIT)
+def add_forcing(tau, d_time, k, v, out):
+    """Out = τ + d_t − k ∘ q̇: torque, the time-only disturbance and viscous friction."""
+    for i in range(out.shape[0]):
+        out[i] = tau[i] + d_time[i] - k[i] * v[i]
+
+
 @nb.njit(nb.boolean(nb.int64, nb.float64, _vec, _vec, _vec, _mat, nb.float64), **_JIT)
 def rk4_stage(stage, h, q, v, a, r, velocity_bound):
     """Advance classical RK4 on a vector space (q ⊕ dq = q + dq) past one stage's q̈ = ``a``.
