@@ -120,41 +120,40 @@ class _RK4:
         self.plant = plant
         self.forcing = forcing
         self.velocity_bound = float(velocity_bound)
-        self.vector_space = plant.is_vector_space
-        if self.vector_space:
-            from absmc.controllers.base import compiled_kernels
+        #: ``step(q, v, tau, t, h, d_first=None, d_time=None)`` → (q, q̇, ok): one RK4 step
+        #: of h [s] from time t [s]; ``ok`` says the new state is finite and within the
+        #: velocity bound. ``d_first`` is the whole d(t, q, q̇) when the caller has it,
+        #: ``d_time`` (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. On a
+        #: vector space the new q, q̇ are rows of a buffer that the next step overwrites (and
+        #: may take as its q, q̇): copy them to keep them.
+        self.step = self._vector_step() if plant.is_vector_space else self._step_manifold
 
-            kernels = compiled_kernels()
-            self._stage = kernels.entry_point(kernels.rk4_stage)
-            self._r = np.zeros((9, plant.nv))
-            self._tau_d = np.zeros(plant.nv)
-            self._a = plant.acceleration_view()
-            self._q_s, self._v_s = self._r[0], self._r[1]  # the state each stage evaluates
+    def _vector_step(self):
+        """The step on a vector space: compiled stages on preallocated buffers, as a closure."""
+        from absmc.controllers.base import compiled_kernels
 
-    def step(self, q, v, tau, t, h, d_first=None, d_time=None):
-        """(q, q̇) after one RK4 step of h [s] from time t [s], and whether it is finite.
+        kernels = compiled_kernels()
+        plant, forcing, bound = self.plant, self.forcing, self.velocity_bound
+        stage = kernels.entry_point(kernels.rk4_stage)
+        aba, m, data = pin.aba, plant.model, plant.data
+        r, tau_d, a = np.zeros((9, plant.nv)), np.zeros(plant.nv), plant.acceleration_view()
+        q_s, v_s = r[0], r[1]  # the state each stage evaluates
 
-        ``d_first`` is the whole d(t, q, q̇) when the caller has it already; ``d_time``
-        (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. On a vector space
-        the new q, q̇ are rows of a buffer that the next step overwrites (and may take as
-        its q, q̇): copy them to keep them.
-        """
-        if not self.vector_space:
-            return self._step_manifold(q, v, tau, t, h, d_first, d_time)
-        plant, forcing, r, stage = self.plant, self.forcing, self._r, self._stage
-        aba, m, data, a, bound = pin.aba, plant.model, plant.data, self._a, self.velocity_bound
-        q_s, v_s = self._q_s, self._v_s
         if forcing is None:
-            aba(m, data, q, v, tau)
-            stage(0, h, q, v, a, r, bound)
-            aba(m, data, q_s, v_s, tau)
-            stage(1, h, q, v, a, r, bound)
-            aba(m, data, q_s, v_s, tau)
-            stage(2, h, q, v, a, r, bound)
-            aba(m, data, q_s, v_s, tau)
-            ok = stage(3, h, q, v, a, r, bound)
-        else:
-            tau_d, load = self._tau_d, forcing.load
+            def step(q, v, tau, t, h, d_first=None, d_time=None):
+                aba(m, data, q, v, tau)
+                stage(0, h, q, v, a, r, bound)
+                aba(m, data, q_s, v_s, tau)
+                stage(1, h, q, v, a, r, bound)
+                aba(m, data, q_s, v_s, tau)
+                stage(2, h, q, v, a, r, bound)
+                aba(m, data, q_s, v_s, tau)
+                return r[7], r[8], stage(3, h, q, v, a, r, bound)
+            return step
+
+        load = forcing.load
+
+        def step(q, v, tau, t, h, d_first=None, d_time=None):
             for i, ts in enumerate((t, t + 0.5 * h, t + 0.5 * h, t + h)):
                 qs, vs = (q, v) if i == 0 else (q_s, v_s)
                 if i == 0 and d_first is not None:
@@ -163,7 +162,8 @@ class _RK4:
                     load(tau_d, tau, None if d_time is None else d_time[_TIME_ROW[i]], ts, qs, vs)
                 aba(m, data, qs, vs, tau_d)
                 ok = stage(i, h, q, v, a, r, bound)
-        return r[7], r[8], ok
+            return r[7], r[8], ok
+        return step
 
     def _step_manifold(self, q, v, tau, t, h, d_first, d_time):
         plant = self.plant
