@@ -32,12 +32,12 @@
     </inertial>
     <visual>
       <origin xyz="0.5 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.025" length="1.0"/></geometry>
+      <geometry><cylinder radius="0.05" length="1.0"/></geometry>
       <material name="link"/>
     </visual>
     <visual>
       <origin xyz="1 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <geometry><sphere radius="0.09"/></geometry>
       <material name="mass"/>
     </visual>
   </link>
@@ -58,12 +58,12 @@
     </inertial>
     <visual>
       <origin xyz="0.5 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.025" length="1.0"/></geometry>
+      <geometry><cylinder radius="0.05" length="1.0"/></geometry>
       <material name="link"/>
     </visual>
     <visual>
       <origin xyz="1 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <geometry><sphere radius="0.09"/></geometry>
       <material name="mass"/>
     </visual>
   </link>
