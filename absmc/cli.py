@@ -27,33 +27,45 @@ class _Parser(argparse.ArgumentParser):
 
 
 class Progress:
-    """A one-line progress bar per run, on stderr."""
+    """A one-line progress bar per run, on stderr.
 
-    def __init__(self, stream=sys.stderr, width: int = 30):
+    On a terminal the bar is redrawn in place at each percent. Into a file or a pipe (a CI
+    log) it writes a line when a run starts, one at most every ``interval_s`` seconds while
+    it runs, and one when it ends.
+    """
+
+    def __init__(self, stream=sys.stderr, width: int = 30, interval_s: float = 10.0):
         self.stream = stream
         self.width = width
+        self.interval_s = interval_s
         self.tty = stream.isatty()
         self._name = None
-        self._start = 0.0
+        self._start = self._last_line = 0.0
         self._shown = -1
 
     def __call__(self, name: str, fraction: float) -> None:
         """Report ``fraction`` done of run ``name``."""
+        now = time.perf_counter()
         if name != self._name:
-            self._name, self._start, self._shown = name, time.perf_counter(), -1
+            self._name, self._start, self._shown = name, now, -1
         pct = int(100 * fraction)
-        if pct == self._shown or (not self.tty and pct not in (0, 100)):
+        if pct == self._shown:
             return
+        if not self.tty:
+            if pct == 0:
+                self.stream.write(f"  {name:<13s} running ...\n")
+                self._shown, self._last_line = pct, now
+                self.stream.flush()
+                return
+            if pct < 100 and now - self._last_line < self.interval_s:
+                return
+            self._last_line = now
         self._shown = pct
         filled = int(self.width * fraction)
         bar = "#" * filled + "." * (self.width - filled)
-        elapsed = time.perf_counter() - self._start
-        end = "\n" if pct == 100 else ""
+        end = "\n" if pct == 100 or not self.tty else ""
         prefix = "\r" if self.tty else ""
-        if not self.tty and pct == 0:
-            self.stream.write(f"  {name:<13s} running ...\n")
-            self.stream.flush()
-            return
+        elapsed = now - self._start
         self.stream.write(f"{prefix}  {name:<13s} [{bar}] {pct:3d}%  {elapsed:5.1f} s{end}")
         self.stream.flush()
 

@@ -92,3 +92,23 @@ def test_out_holding_other_files_gives_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "holds no absmc run (keep.txt)" in lines[0], r.stderr
     assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
+
+
+def _progress_lines(interval_s):
+    import io
+
+    from absmc.cli import Progress
+
+    stream = io.StringIO()
+    progress = Progress(stream, interval_s=interval_s)
+    for k in range(101):
+        progress("run", k / 100)
+    return stream.getvalue().splitlines()
+
+
+def test_progress_into_a_log_writes_whole_lines_not_one_per_percent():
+    quick = _progress_lines(10.0)
+    assert quick[0].strip() == "run           running ..." and "100%" in quick[-1]
+    assert len(quick) == 2  # a quick run: start and end only
+    every = _progress_lines(0.0)  # a slow run: a line whenever the interval has passed
+    assert len(every) > 90 and "100%" in every[-1] and "\r" not in "".join(every)
