@@ -8,7 +8,9 @@ evaluated at every stage.
 Speed (SPEC §8): on a vector-space model (:attr:`Robot.is_vector_space`, where
 ``pin.integrate`` is q + dv bit for bit) the stage arithmetic runs compiled on
 preallocated buffers and ABA writes into the plant's data without copies; d at the first
-stage of a period is the recorded d(t_k, q_k, q̇_k), evaluated once.
+stage of a period is the recorded d(t_k, q_k, q̇_k), evaluated once; d's time-only terms
+are sampled ahead (:mod:`absmc.forcing`); the reference is sampled once per run
+(:meth:`Reference.sample`); the record's rows hold the state.
 """
 
 from __future__ import annotations
