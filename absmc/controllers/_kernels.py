@@ -382,9 +382,13 @@ def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
 
 
-@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec), **_JIT)
-def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs):
-    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`."""
+@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat, _mat3,
+                  _vec), **_JIT)
+def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`.
+
+    Takes (and ignores) the observer buffers, so that every step kernel has one signature.
+    """
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
     _smc_law(v, a_d, C, G, w, wm, cs)

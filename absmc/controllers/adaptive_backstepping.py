@@ -61,8 +61,7 @@ class AdaptiveBacksteppingSMC(CompiledController):
         in_kernel = self._fused and self._observer_in_kernel
         self._cs[k.CS_SAT] = self.switching == "sat"
         self._cs[k.CS_OBSERVE] = in_kernel
-        self._obs = (self.observer.kernel_state if in_kernel else
-                     (np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(6)))
+        self._obs = self.observer.kernel_state if in_kernel else self._no_observer()
 
     def _kernel_and_state(self) -> tuple:
         M, C, G = self.robot.dynamics_views()

@@ -192,7 +192,7 @@ class CompiledController(Controller):
         """
         kernel, state = self._kernel_and_state()
         kernel = self._k.entry_point(kernel)
-        M, C, G, w, wm, cs, *rest = state
+        M, C, G, w, wm, cs, ov, om, os = state
         robot = self.robot
         m, d = robot.model, robot.data
         crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
@@ -201,23 +201,25 @@ class CompiledController(Controller):
         vector_space = robot.is_vector_space
         difference, z1 = robot.difference, self._w[self._k.Z1]
 
-        def passes(q, v, q_d, v_d, a_d):
-            if not vector_space:
-                z1[:] = difference(q_d, q)
-            crba(m, d, q)
-            coriolis(m, d, q, v)
-            gravity(m, d, q)
-            return kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, *rest)
-
         def run(q, v, q_d, v_d, a_d):
             try:
-                status = passes(q, v, q_d, v_d, a_d)
-            except (TypeError, ValueError):
+                if not vector_space:
+                    z1[:] = difference(q_d, q)
+                crba(m, d, q)
+                coriolis(m, d, q, v)
+                gravity(m, d, q)
+                status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os)
+            except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
                 status = -1
-            if status != ok:
-                passes(*checked(q, v, q_d, v_d, a_d))
+            if status != ok:  # once more with converted inputs (float vectors of the right
+                return run(*checked(q, v, q_d, v_d, a_d))  # sizes), or an error raised
             return tau.copy()
         return run
+
+    def _no_observer(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observer buffers for a step kernel that runs without the NDO (left untouched)."""
+        k, n = self._k, self.robot.nv
+        return np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(6)
 
     @abstractmethod
     def _kernel_and_state(self) -> tuple:

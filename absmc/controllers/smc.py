@@ -32,7 +32,7 @@ class SMC(CompiledController):
 
     def _kernel_and_state(self) -> tuple:
         M, C, G = self.robot.dynamics_views()
-        return self._k.smc_step, (M, C, G, self._w, self._wm, self._cs)
+        return self._k.smc_step, (M, C, G, self._w, self._wm, self._cs, *self._no_observer())
 
     def _law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
         self._load_terms(z1, dz1, terms)
