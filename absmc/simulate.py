@@ -284,12 +284,13 @@ def simulate(
     rk4 = _RK4(plant, forcing, velocity_bound)
     rec_q, rec_v, rec_tau, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
         "q", "v", "tau", "d", "d_hat", "D_hat"))
-    q_ref, v_ref, a_ref = rec["q_ref"], rec["v_ref"], rec["a_ref"]
-    for k, t in enumerate(t_rec.tolist()):
+    d_hat_buffer, D_hat_buffer = (None, None) if live is None else live
+    samples = zip(t_rec.tolist(), rec["q_ref"], rec["v_ref"], rec["a_ref"], strict=True)
+    for k, (t, q_d, v_d, a_d) in enumerate(samples):
         if stream is None:
-            tau = controller(q, v, q_ref[k], v_ref[k], a_ref[k])
+            tau = controller(q, v, q_d, v_d, a_d)
         else:
-            tau = controller(*stream.measure(q, v), q_ref[k], v_ref[k], a_ref[k])
+            tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
         tau = np.asarray(tau, dtype=float)  # a user controller's τ may be of another type
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
@@ -311,10 +312,10 @@ def simulate(
             rec_dh[k] = np.nan if d_hat is None else d_hat
             rec_Dh[k] = np.nan if D_hat is None else D_hat
         else:
-            if live[0] is not None:
-                rec_dh[k] = live[0]
-            if live[1] is not None:
-                rec_Dh[k] = live[1]
+            if d_hat_buffer is not None:
+                rec_dh[k] = d_hat_buffer
+            if D_hat_buffer is not None:
+                rec_Dh[k] = D_hat_buffer
         if k == n_steps:
             break
         for i in n_sub:
