@@ -224,11 +224,19 @@ def test_a_hung_browser_is_killed_and_reported(tmp_path, monkeypatch):
     import absmc.viz.headless as headless
 
     hung = tmp_path / "chromium"
-    hung.write_text("#!/bin/sh\nsleep 600\n")
+    hung.write_text("#!/bin/sh\nsleep 613\n")  # the shell and its child must both go
     hung.chmod(0o755)
     monkeypatch.setattr(headless, "find_chromium", lambda: str(hung))
     png = tmp_path / "shot.png"
     assert not screenshot(tmp_path / "page.html", png, timeout_s=0.5, attempts=2)
     assert not png.exists()
-    left = subprocess.run(["pgrep", "-f", str(hung)], capture_output=True, text=True).stdout
-    assert left == "", "the hung process was left running"
+    left = [p for p in Path("/proc").glob("[0-9]*")
+            if str(hung).encode() in _cmdline(p) or _cmdline(p) == b"sleep\x00613\x00"]
+    assert not left, "the hung process was left running"
+
+
+def _cmdline(proc: Path) -> bytes:
+    try:
+        return (proc / "cmdline").read_bytes()
+    except OSError:  # the process ended meanwhile
+        return b""
