@@ -375,8 +375,8 @@ class Robot:
     def update_dynamics(self, q: np.ndarray, v: np.ndarray) -> None:
         """Fill M (CRBA), C (Coriolis matrix) and G in the robot's data at (q, q̇).
 
-        Three Pinocchio passes and no copies: the controllers' step (SPEC §8). Read the
-        results through :meth:`dynamics_views`. No input checks: q, q̇ must already be
+        Three Pinocchio passes and no copies, the ones the controllers' step makes (SPEC
+        §8). Read the results through :meth:`dynamics_views`. No input checks: q, q̇ must already be
         float vectors of sizes nq, nv (Pinocchio raises TypeError/ValueError otherwise).
         """
         pin.crba(self.model, self.data, q)
