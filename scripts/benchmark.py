@@ -97,6 +97,30 @@ def _plain_step(name, robot, gains, sample):
     return lambda: ctrl(*sample)
 
 
+def _nothing(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os):
+    return 0
+
+
+def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
+    """Where (b) − (a) goes for ndo_absmc, as multiples of (a) timed in the same rounds.
+
+    The kernel alone at its entry point, and a kernel that does nothing with the same 14
+    arguments (the call and its unboxing); the rest of (b) − (a) is Python.
+    """
+    import numba as nb
+
+    ctrl = absmc.make_controller("ndo_absmc", robot, gains)
+    ctrl.reset(sample[0], sample[1])
+    kernel, state = ctrl._kernel_and_state()
+    args = (*sample, *state)
+    compiled = ctrl._k.entry_point(kernel)
+    noop = ctrl._k.entry_point(nb.njit(kernel.signatures[0])(_nothing))
+    _, kernel = paired(reference_calls, lambda: compiled(*args), rounds)
+    _, call = paired(reference_calls, lambda: noop(*args), rounds)
+    return {"kernel_over_a": kernel, "kernel_call_over_a": call,
+            "kernel_work_over_a": kernel - call}
+
+
 def bench_robot(name: str, rounds: int) -> dict:
     """Every number of the benchmark for one robot."""
     robot, gains, reference, sample = _case(name)
@@ -120,6 +144,7 @@ def bench_robot(name: str, rounds: int) -> dict:
         plain = _plain_step(ctrl_name, robot, gains, sample)
         if plain is not None:
             out[f"plain_{ctrl_name}_us"] = timed(plain, max(5, rounds // 3), number=500)
+    out.update(step_parts(robot, gains, sample, pinocchio_calls, rounds))
     settings = {"lean": (None, 1)}
     # the paper's disturbance; on other arms scaled by M_ii(home) / 3 kg m² as absmc track does
     scale = 1.0 if name == "paper" else np.diag(robot.mass_matrix(robot.q_home)) / 3.0
@@ -237,6 +262,11 @@ def main(argv=None) -> None:
     print("lean: no disturbance, RK4 with 1 substep; pattern: the paper's disturbance with "
           f"{PaperScenario().substeps} substeps on the paper arm and {TrackScenario().substeps} "
           "on the others (as absmc paper / absmc track).")
+    for r in results:
+        rest = r["b_ndo_absmc_over_a"] - 1.0 - r["kernel_over_a"]
+        print(f"{r['robot']}: (b) − (a) = {r['b_ndo_absmc_over_a'] - 1.0:.2f} (a): kernel work "
+              f"{r['kernel_work_over_a']:.2f}, kernel call and unboxing "
+              f"{r['kernel_call_over_a']:.2f}, Python call and τ's copy {rest:.2f}")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")
