@@ -102,6 +102,7 @@ class Robot:
             dof_joint += [self.model.names[i]] * self.model.joints[i].nv
         self.dof_joint_names: tuple[str, ...] = tuple(dof_joint)
         _check_inertia(self)
+        self._native: tuple = ()  # (the compiled model or None,) once asked for
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -389,6 +390,18 @@ class Robot:
         M is Pinocchio's CRBA output: only its upper triangle defines M (SPEC §1).
         """
         return self.data.M, self.data.C, self.data.g
+
+    def native_model(self):
+        """The compiled extension's copy of the model (:mod:`absmc.native`), or ``None``.
+
+        Built, and checked against Pinocchio's bindings, on the first call, from the model
+        as it is then; ``None`` without the extension or for a joint kind it lacks.
+        """
+        if not self._native:
+            from absmc import native
+
+            self._native = (native.native_model(self.model, self.name),)
+        return self._native[0]
 
     def acceleration_view(self) -> np.ndarray:
         """View of q̈ (nv,) in the data ``pin.aba`` fills (the simulator's RK4 stages)."""

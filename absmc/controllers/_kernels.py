@@ -363,17 +363,23 @@ def _smc_law(v, a_d, C, G, w, wm, cs):
 
 # The step kernels have fixed signatures: an input of another dtype or rank is a TypeError
 # (the controller then converts it) instead of a new compilation.
-@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat, _mat3,
-                  _vec), **_JIT)
+_STEP_SIG = nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat,
+                     _mat3, _vec)
+@nb.njit(**_JIT)
+def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
+        return BAD_INPUT
+    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    return OK
+
+
+@nb.njit(_STEP_SIG, **_JIT)
 def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     """One whole adaptive backstepping SMC period from the measured state and reference.
 
     Returns BAD_INPUT, touching no state, when an input has the wrong size or is not finite.
     """
-    if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
-        return BAD_INPUT
-    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
-    return OK
+    return _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os)
 
 
 @nb.njit(**_JIT)
@@ -382,23 +388,66 @@ def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
 
 
-@nb.njit(nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat, _mat3,
-                  _vec), **_JIT)
-def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
-    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`.
-
-    Takes (and ignores) the observer buffers, so that every step kernel has one signature.
-    """
+@nb.njit(**_JIT)
+def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
     _smc_law(v, a_d, C, G, w, wm, cs)
     return OK
 
 
+@nb.njit(_STEP_SIG, **_JIT)
+def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`.
+
+    Takes (and ignores) the observer buffers, so that every step kernel has one signature.
+    """
+    return _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os)
+
+
 @nb.njit(**_JIT)
 def smc_law(v, a_d, C, G, w, wm, cs):
     """:func:`_smc_law` alone, for a subclass that calls the law with its own terms."""
     _smc_law(v, a_d, C, G, w, wm, cs)
+
+
+# ---------------------------------------------------------------------------- C entry points
+# For absmc._native, which runs Pinocchio's passes in C++ and then calls a step kernel at its
+# C address (SPEC §8): the same steps on raw buffers, M and C in Pinocchio's column-major
+# layout. ``native_law`` compiles them on first use (cached like the others).
+_ptr = nb.types.CPointer(nb.float64)
+_NATIVE_SIG = nb.int64(_ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr,
+                       _ptr, _ptr, nb.int64, nb.int64)
+
+
+@nb.njit(**_JIT)
+def _views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
+    """The step's buffers as arrays of their layouts (absmc._native's argument order)."""
+    return (nb.carray(q, nq), nb.carray(v, nv), nb.carray(q_d, nq), nb.carray(v_d, nv),
+            nb.carray(a_d, nv), nb.farray(M, (nv, nv)), nb.farray(C, (nv, nv)),
+            nb.carray(G, nv), nb.carray(w, (W_ROWS, nv)), nb.carray(wm, (2, nv, nv)),
+            nb.carray(cs, 6), nb.carray(ov, (O_ROWS, nv)), nb.carray(om, (OM_MATS, nv, nv)),
+            nb.carray(os, 6))
+
+
+def _absmc_step_c(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
+    return _absmc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv))
+
+
+def _smc_step_c(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
+    return _smc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv))
+
+
+_C_ENTRIES = {"absmc_step": _absmc_step_c, "smc_step": _smc_step_c}
+_compiled_entries: dict = {}
+
+
+def native_law(kernel) -> int:
+    """The C address of ``kernel``'s raw-buffer twin (:data:`_NATIVE_SIG`), compiled once."""
+    name = kernel.__name__
+    if name not in _compiled_entries:
+        _compiled_entries[name] = nb.cfunc(_NATIVE_SIG, cache=True)(_C_ENTRIES[name])
+    return _compiled_entries[name].address
 
 
 # ---------------------------------------------------------------------------- simulator

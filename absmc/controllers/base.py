@@ -184,22 +184,44 @@ class CompiledController(Controller):
     step = __call__
 
     def _fast_step(self):
-        """The whole period as one closure over the buffers.
+        """The whole period as one closure over the buffers (SPEC §8).
 
-        Pinocchio's three passes (:meth:`Robot.update_dynamics`, inlined), the kernel
-        (called at its entry point), τ's copy. τ lives in the work buffer, so ``self.tau``
-        (and τ_{k−1}) is that buffer itself.
+        With the compiled extension (:mod:`absmc.native`), one call that runs Pinocchio's
+        three passes and the kernel; without it, Pinocchio's bindings and then the kernel.
+        τ lives in the work buffer, so ``self.tau`` (and τ_{k−1}) is that buffer; the
+        closure returns a copy.
         """
         kernel, state = self._kernel_and_state()
-        kernel = self._k.entry_point(kernel)
+        self._tau_prev = self.tau = self._tau
+        native = self.robot.native_model()
+        if native is None:
+            return self._bindings_step(kernel, state)
+        return self._native_step(native, kernel, state[3:])
+
+    def _native_step(self, native, kernel, state):
+        """One call of the extension per period; inputs it refuses are checked, converted."""
+        from absmc import native as compiled
+
+        k = self._k
+        step = compiled.step(native, k.native_law(kernel), self.robot.is_vector_space, k.Z1,
+                             state)
+        tau, ok, checked = self._tau, k.OK, self._checked
+
+        def run(q, v, q_d, v_d, a_d):
+            if step(q, v, q_d, v_d, a_d) != ok:  # converted (or an error raised), once more
+                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)])
+            return tau.copy()
+        return run
+
+    def _bindings_step(self, kernel, state):
+        """Pinocchio's bindings (:meth:`Robot.update_dynamics`, inlined), then the kernel."""
+        robot, k = self.robot, self._k
+        kernel = k.entry_point(kernel)
         M, C, G, w, wm, cs, ov, om, os = state
-        robot = self.robot
         m, d = robot.model, robot.data
         crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-        tau, ok, checked = self._tau, self._k.OK, self._checked
-        self._tau_prev = self.tau = tau
-        vector_space = robot.is_vector_space
-        difference, z1 = robot.difference, self._w[self._k.Z1]
+        tau, ok, checked = self._tau, k.OK, self._checked
+        vector_space, difference, z1 = robot.is_vector_space, robot.difference, self._w[k.Z1]
 
         def run(q, v, q_d, v_d, a_d):
             try:

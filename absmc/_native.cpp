@@ -1,0 +1,399 @@
+// absmc._native: Pinocchio's passes and a control step kernel in one compiled call (SPEC §8).
+//
+// From Python, one control step costs three calls into Pinocchio's bindings (CRBA, Coriolis
+// matrix, gravity) and one into the numba kernel of the law; each crossing costs about as
+// much as the small linear algebra behind it. Here a Step object runs the same three
+// Pinocchio algorithms, instantiated from Pinocchio's headers, on its own model and data,
+// then calls the law's kernel (a numba cfunc, absmc/controllers/_kernels.py) through its C
+// address: one Python call per control period.
+//
+// The model is rebuilt here from the numbers of the Python one (joint kinds, parents,
+// placements, inertias, armature, gravity; absmc/native.py flattens it), so nothing of
+// Pinocchio's binary interface crosses between this module and the `pin` package: the
+// headers it was compiled with need not be those of the installed `pin`. The tests compare
+// M, C and G with the Python bindings' on every arm absmc loads.
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#if __has_include(<pinocchio/multibody.hpp>)
+#include <pinocchio/multibody.hpp>  // Pinocchio 4
+#else
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#endif
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+#include <cstdint>
+#include <exception>
+#include <string>
+
+namespace pin = pinocchio;
+
+namespace {
+
+// The law's kernel: (q, q̇, q_d, q̇_d, q̈_d, M, C, G, w, wm, cs, ov, om, os, nq, nv) -> status.
+// M and C are Pinocchio's column-major matrices; the other buffers are C-ordered.
+using LawKernel = std::int64_t (*)(const double*, const double*, const double*, const double*,
+                                   const double*, const double*, const double*, const double*,
+                                   double*, double*, double*, double*, double*, double*,
+                                   std::int64_t, std::int64_t);
+
+// Joint kinds, in the order of absmc/native.py's JOINT_KINDS.
+enum JointKind {
+  RX, RY, RZ, REVOLUTE_UNALIGNED, RUBX, RUBY, RUBZ, REVOLUTE_UNBOUNDED_UNALIGNED,
+  PX, PY, PZ, PRISMATIC_UNALIGNED, N_KINDS
+};
+
+// A Python buffer of float64 (or int64) values, C-contiguous, released on scope exit.
+class Buffer {
+ public:
+  Buffer() = default;
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+  ~Buffer() { release(); }
+
+  // Take ``obj``'s buffer if it holds exactly ``n`` C-contiguous items of type ``code``
+  // ('d' or 'q'); false otherwise, with no Python error left set.
+  bool take(PyObject* obj, Py_ssize_t n, char code = 'd') {
+    release();
+    if (PyObject_GetBuffer(obj, &view_, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+      PyErr_Clear();
+      return false;
+    }
+    held_ = true;
+    const char* f = view_.format;
+    if (f != nullptr && (f[0] == '<' || f[0] == '=' || f[0] == '@')) ++f;
+    bool is_long = code == 'q' && f != nullptr && (f[0] == 'l' || f[0] == 'q') && f[1] == 0;
+    bool ok = view_.itemsize == 8 && view_.len == n * 8 && f != nullptr &&
+              ((code == 'd' && f[0] == 'd' && f[1] == 0) || is_long);
+    if (!ok) release();
+    return ok;
+  }
+
+  double* doubles() const { return static_cast<double*>(view_.buf); }
+  const std::int64_t* longs() const { return static_cast<const std::int64_t*>(view_.buf); }
+
+ private:
+  void release() {
+    if (held_) PyBuffer_Release(&view_);
+    held_ = false;
+  }
+  Py_buffer view_{};
+  bool held_ = false;
+};
+
+bool take_or_raise(Buffer& b, PyObject* obj, Py_ssize_t n, const char* what, char code = 'd') {
+  if (b.take(obj, n, code)) return true;
+  PyErr_Format(PyExc_ValueError, "absmc._native: %s must be a C-contiguous %s array of %zd values",
+               what, code == 'd' ? "float64" : "int64", n);
+  return false;
+}
+
+// ------------------------------------------------------------------------------ Model
+struct ModelObject {
+  PyObject_HEAD
+  pin::Model* model;
+  pin::Data* data;  // for Model.dynamics (the tests' comparison)
+};
+
+void add_joint(pin::Model& model, long kind, pin::JointIndex parent, const double* axis,
+               const double* placement, const double* inertia, const std::string& name) {
+  Eigen::Matrix3d R;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R(r, c) = placement[3 * r + c];
+  const pin::SE3 joint_placement(R, Eigen::Vector3d(placement[9], placement[10], placement[11]));
+  const Eigen::Vector3d a(axis[0], axis[1], axis[2]);
+  pin::JointIndex id = 0;
+  switch (kind) {
+    case RX: id = model.addJoint(parent, pin::JointModelRX(), joint_placement, name); break;
+    case RY: id = model.addJoint(parent, pin::JointModelRY(), joint_placement, name); break;
+    case RZ: id = model.addJoint(parent, pin::JointModelRZ(), joint_placement, name); break;
+    case REVOLUTE_UNALIGNED:
+      id = model.addJoint(parent, pin::JointModelRevoluteUnaligned(a), joint_placement, name);
+      break;
+    case RUBX: id = model.addJoint(parent, pin::JointModelRUBX(), joint_placement, name); break;
+    case RUBY: id = model.addJoint(parent, pin::JointModelRUBY(), joint_placement, name); break;
+    case RUBZ: id = model.addJoint(parent, pin::JointModelRUBZ(), joint_placement, name); break;
+    case REVOLUTE_UNBOUNDED_UNALIGNED:
+      id = model.addJoint(parent, pin::JointModelRevoluteUnboundedUnaligned(a), joint_placement,
+                          name);
+      break;
+    case PX: id = model.addJoint(parent, pin::JointModelPX(), joint_placement, name); break;
+    case PY: id = model.addJoint(parent, pin::JointModelPY(), joint_placement, name); break;
+    case PZ: id = model.addJoint(parent, pin::JointModelPZ(), joint_placement, name); break;
+    case PRISMATIC_UNALIGNED:
+      id = model.addJoint(parent, pin::JointModelPrismaticUnaligned(a), joint_placement, name);
+      break;
+  }
+  // inertia: mass, centre of mass (3), rotational inertia about it (xx, xy, yy, xz, yz, zz)
+  const Eigen::Vector3d com(inertia[1], inertia[2], inertia[3]);
+  const pin::Symmetric3 I(inertia[4], inertia[5], inertia[6], inertia[7], inertia[8], inertia[9]);
+  model.appendBodyToJoint(id, pin::Inertia(inertia[0], com, I), pin::SE3::Identity());
+}
+
+// Model(kinds, parents, axes, placements, inertias, armature, gravity)
+int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
+  static const char* names[] = {"kinds", "parents", "axes", "placements", "inertias",
+                                "armature", "gravity", nullptr};
+  PyObject *kinds_o, *parents_o, *axes_o, *placements_o, *inertias_o, *armature_o, *gravity_o;
+  if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOO", const_cast<char**>(names),
+                                   &kinds_o, &parents_o, &axes_o, &placements_o, &inertias_o,
+                                   &armature_o, &gravity_o))
+    return -1;
+  Py_ssize_t nj = PyObject_Length(kinds_o);
+  if (nj < 0) return -1;
+  Buffer kinds, parents, axes, placements, inertias, gravity, armature;
+  if (!take_or_raise(kinds, kinds_o, nj, "kinds", 'q') ||
+      !take_or_raise(parents, parents_o, nj, "parents", 'q') ||
+      !take_or_raise(axes, axes_o, 3 * nj, "axes") ||
+      !take_or_raise(placements, placements_o, 12 * nj, "placements") ||
+      !take_or_raise(inertias, inertias_o, 10 * nj, "inertias") ||
+      !take_or_raise(gravity, gravity_o, 3, "gravity"))
+    return -1;
+  auto* model = new pin::Model();
+  try {
+    for (Py_ssize_t i = 0; i < nj; ++i) {
+      const long kind = kinds.longs()[i];
+      const std::int64_t parent = parents.longs()[i];
+      if (kind < 0 || kind >= N_KINDS || parent < 0 || parent > i) {
+        delete model;
+        PyErr_Format(PyExc_ValueError, "absmc._native: joint %zd has kind %ld, parent %lld",
+                     i + 1, kind, static_cast<long long>(parent));
+        return -1;
+      }
+      add_joint(*model, kind, static_cast<pin::JointIndex>(parent), axes.doubles() + 3 * i,
+                placements.doubles() + 12 * i, inertias.doubles() + 10 * i,
+                "joint" + std::to_string(i + 1));
+    }
+  } catch (const std::exception& e) {
+    delete model;
+    PyErr_Format(PyExc_ValueError, "absmc._native: %s", e.what());
+    return -1;
+  }
+  if (!take_or_raise(armature, armature_o, model->nv, "armature")) {
+    delete model;
+    return -1;
+  }
+  for (int k = 0; k < model->nv; ++k) model->armature[k] = armature.doubles()[k];
+  for (int k = 0; k < 3; ++k) model->gravity.linear()[k] = gravity.doubles()[k];
+  delete self->data;
+  delete self->model;
+  self->model = model;
+  self->data = new pin::Data(*model);
+  return 0;
+}
+
+void model_dealloc(ModelObject* self) {
+  delete self->data;
+  delete self->model;
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+bool ready(const ModelObject* self) {
+  if (self->model != nullptr) return true;
+  PyErr_SetString(PyExc_ValueError, "absmc._native.Model was not initialised");
+  return false;
+}
+
+// Model.dynamics(q, v, M, C, G): Pinocchio's M (upper triangle, as CRBA leaves it), C and G.
+PyObject* model_dynamics(ModelObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (!ready(self)) return nullptr;
+  if (nargs != 5) {
+    PyErr_SetString(PyExc_TypeError, "dynamics(q, v, M, C, G) takes 5 arrays");
+    return nullptr;
+  }
+  const pin::Model& m = *self->model;
+  pin::Data& d = *self->data;
+  const Py_ssize_t nq = m.nq, nv = m.nv;
+  Buffer q, v, M, C, G;
+  if (!take_or_raise(q, args[0], nq, "q") || !take_or_raise(v, args[1], nv, "v") ||
+      !take_or_raise(M, args[2], nv * nv, "M") || !take_or_raise(C, args[3], nv * nv, "C") ||
+      !take_or_raise(G, args[4], nv, "G"))
+    return nullptr;
+  const Eigen::Map<const Eigen::VectorXd> qm(q.doubles(), nq), vm(v.doubles(), nv);
+  pin::crba(m, d, qm);
+  pin::computeCoriolisMatrix(m, d, qm, vm);
+  pin::computeGeneralizedGravity(m, d, qm);
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::Map<RowMajor>(M.doubles(), nv, nv) = d.M.triangularView<Eigen::Upper>();
+  Eigen::Map<RowMajor>(C.doubles(), nv, nv) = d.C;
+  Eigen::Map<Eigen::VectorXd>(G.doubles(), nv) = d.g;
+  Py_RETURN_NONE;
+}
+
+PyObject* model_nq(ModelObject* self, void*) {
+  return ready(self) ? PyLong_FromLong(self->model->nq) : nullptr;
+}
+
+PyObject* model_nv(ModelObject* self, void*) {
+  return ready(self) ? PyLong_FromLong(self->model->nv) : nullptr;
+}
+
+PyMethodDef model_methods[] = {
+    {"dynamics", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(model_dynamics)),
+     METH_FASTCALL,
+     "dynamics(q, v, M, C, G): fill M (upper triangle), C (C-ordered) and G at (q, v)."},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyGetSetDef model_getset[] = {
+    {"nq", reinterpret_cast<getter>(model_nq), nullptr, "Configuration size.", nullptr},
+    {"nv", reinterpret_cast<getter>(model_nv), nullptr, "Velocity size.", nullptr},
+    {nullptr, nullptr, nullptr, nullptr, nullptr}};
+
+PyTypeObject ModelType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
+// ------------------------------------------------------------------------------ Step
+// The buffers the law's kernel owns, after the five inputs and M, C, G.
+constexpr int N_STATE = 6;  // w, wm, cs, ov, om, os
+
+struct StepObject {
+  PyObject_HEAD
+  ModelObject* owner;     // keeps the model alive
+  pin::Data* data;        // this step's own workspace
+  LawKernel law;
+  bool vector_space;      // z1 = q − q_d; else z1 = q ⊖ q_d (pin::difference) here
+  double* z1;             // the work buffer's z1 row
+  PyObject* state[N_STATE];
+  Py_buffer views[N_STATE];
+};
+
+void step_dealloc(StepObject* self) {
+  for (int k = 0; k < N_STATE; ++k) {
+    if (self->state[k] != nullptr) {
+      PyBuffer_Release(&self->views[k]);
+      Py_DECREF(self->state[k]);
+    }
+  }
+  delete self->data;
+  Py_XDECREF(self->owner);
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+// Step(model, law_address, vector_space, z1_row, w, wm, cs, ov, om, os)
+int step_init(StepObject* self, PyObject* args, PyObject*) {
+  PyObject* model_o;
+  unsigned long long address;
+  int vector_space;
+  Py_ssize_t z1_row;
+  PyObject* state[N_STATE];
+  if (!PyArg_ParseTuple(args, "O!Kpn" "OOOOOO", &ModelType, &model_o, &address, &vector_space,
+                        &z1_row, &state[0], &state[1], &state[2], &state[3], &state[4],
+                        &state[5]))
+    return -1;
+  auto* owner = reinterpret_cast<ModelObject*>(model_o);
+  if (!ready(owner)) return -1;
+  if (address == 0) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Step: the law's address is 0");
+    return -1;
+  }
+  if (self->state[0] != nullptr) {
+    PyErr_SetString(PyExc_TypeError, "absmc._native.Step is initialised once");
+    return -1;
+  }
+  for (int k = 0; k < N_STATE; ++k) {
+    if (PyObject_GetBuffer(state[k], &self->views[k],
+                           PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
+      return -1;  // step_dealloc releases the views taken so far
+    Py_INCREF(state[k]);
+    self->state[k] = state[k];
+    if (self->views[k].itemsize != 8) {
+      PyErr_SetString(PyExc_ValueError, "absmc._native.Step: state buffers must be float64");
+      return -1;
+    }
+  }
+  const Py_ssize_t nv = owner->model->nv;
+  if (self->views[0].len < (z1_row + 1) * nv * 8) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Step: the work buffer has no z1 row");
+    return -1;
+  }
+  Py_INCREF(model_o);
+  self->owner = owner;
+  self->data = new pin::Data(*owner->model);
+  self->law = reinterpret_cast<LawKernel>(static_cast<std::uintptr_t>(address));
+  self->vector_space = vector_space != 0;
+  self->z1 = static_cast<double*>(self->views[0].buf) + z1_row * nv;
+  return 0;
+}
+
+// Step.run(q, v, q_d, v_d, a_d) -> status: the kernel's (0 OK, 1 bad input), or −1 when an
+// input is not a C-contiguous float64 vector of the model's size (nothing computed).
+PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (self->owner == nullptr) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Step was not initialised");
+    return nullptr;
+  }
+  if (nargs != 5) {
+    PyErr_SetString(PyExc_TypeError, "run(q, v, q_d, v_d, a_d) takes 5 arrays");
+    return nullptr;
+  }
+  const pin::Model& m = *self->owner->model;
+  pin::Data& d = *self->data;
+  const Py_ssize_t nq = m.nq, nv = m.nv;
+  Buffer q, v, q_d, v_d, a_d;
+  if (!q.take(args[0], nq) || !v.take(args[1], nv) || !q_d.take(args[2], nq) ||
+      !v_d.take(args[3], nv) || !a_d.take(args[4], nv))
+    return PyLong_FromLong(-1);
+  const Eigen::Map<const Eigen::VectorXd> qm(q.doubles(), nq), vm(v.doubles(), nv);
+  if (!self->vector_space) {
+    const Eigen::Map<const Eigen::VectorXd> q_dm(q_d.doubles(), nq);
+    Eigen::Map<Eigen::VectorXd> z1(self->z1, nv);
+    pin::difference(m, q_dm, qm, z1);
+  }
+  pin::crba(m, d, qm);
+  pin::computeCoriolisMatrix(m, d, qm, vm);
+  pin::computeGeneralizedGravity(m, d, qm);
+  double* s[N_STATE];
+  for (int k = 0; k < N_STATE; ++k) s[k] = static_cast<double*>(self->views[k].buf);
+  const std::int64_t status = self->law(q.doubles(), v.doubles(), q_d.doubles(), v_d.doubles(),
+                                        a_d.doubles(), d.M.data(), d.C.data(), d.g.data(), s[0],
+                                        s[1], s[2], s[3], s[4], s[5], nq, nv);
+  return PyLong_FromLongLong(status);
+}
+
+PyMethodDef step_methods[] = {
+    {"run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(step_run)),
+     METH_FASTCALL,
+     "run(q, v, q_d, v_d, a_d) -> status: Pinocchio's passes, then the law's kernel."},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
+PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "absmc._native",
+                         "Pinocchio's passes and a control step kernel in one compiled call.",
+                         -1, nullptr};
+
+}  // namespace
+
+PyMODINIT_FUNC PyInit__native(void) {
+  ModelType.tp_name = "absmc._native.Model";
+  ModelType.tp_doc = "A Pinocchio model rebuilt from absmc.native.flatten's arrays.";
+  ModelType.tp_basicsize = sizeof(ModelObject);
+  ModelType.tp_flags = Py_TPFLAGS_DEFAULT;
+  ModelType.tp_new = PyType_GenericNew;
+  ModelType.tp_init = reinterpret_cast<initproc>(model_init);
+  ModelType.tp_dealloc = reinterpret_cast<destructor>(model_dealloc);
+  ModelType.tp_methods = model_methods;
+  ModelType.tp_getset = model_getset;
+  StepType.tp_name = "absmc._native.Step";
+  StepType.tp_doc = "One control period: Pinocchio's passes and the law's kernel.";
+  StepType.tp_basicsize = sizeof(StepObject);
+  StepType.tp_flags = Py_TPFLAGS_DEFAULT;
+  StepType.tp_new = PyType_GenericNew;
+  StepType.tp_init = reinterpret_cast<initproc>(step_init);
+  StepType.tp_dealloc = reinterpret_cast<destructor>(step_dealloc);
+  StepType.tp_methods = step_methods;
+  if (PyType_Ready(&ModelType) < 0 || PyType_Ready(&StepType) < 0) return nullptr;
+  PyObject* mod = PyModule_Create(&moduledef);
+  if (mod == nullptr) return nullptr;
+  Py_INCREF(&ModelType);
+  Py_INCREF(&StepType);
+  if (PyModule_AddObject(mod, "Model", reinterpret_cast<PyObject*>(&ModelType)) < 0 ||
+      PyModule_AddObject(mod, "Step", reinterpret_cast<PyObject*>(&StepType)) < 0) {
+    Py_DECREF(mod);
+    return nullptr;
+  }
+  return mod;
+}
