@@ -36,7 +36,7 @@ def _extensions() -> list[Extension]:
         define_macros=[("NDEBUG", None), ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
                        ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
                        ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30")],
-        extra_compile_args=["-std=c++17", "-O3", "-g0", "-fvisibility=hidden"],
+        extra_compile_args=["-std=c++17", "-O3", "-g0", "-fvisibility=hidden", "-ffp-contract=off"],
         optional=True)]
 
 

@@ -1,4 +1,5 @@
-// absmc._native: Pinocchio's passes and a control step kernel in one compiled call (SPEC §8).
+// absmc._native: Pinocchio's passes and a control step kernel in one compiled call, and the
+// simulator's RK4 step around Pinocchio's ABA (SPEC §8).
 //
 // From Python, one control step costs three calls into Pinocchio's bindings (CRBA, Coriolis
 // matrix, gravity) and one into the numba kernel of the law; each crossing costs about as
@@ -22,10 +23,12 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 #endif
+#include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
+#include <cmath>
 #include <cstdint>
 #include <exception>
 #include <string>
@@ -361,6 +364,153 @@ PyMethodDef step_methods[] = {
 
 PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
+// ------------------------------------------------------------------------------ Plant
+// The simulator's RK4 step on a vector space (q ⊕ dq = q + dq): Pinocchio's ABA at the four
+// stages and the arithmetic of _kernels.rk4_stage, term for term in its order.
+struct PlantObject {
+  PyObject_HEAD
+  ModelObject* owner;
+  pin::Data* data;
+  PyObject* rows_o;  // (9, nv) rows: as rk4_stage's r; rows 7 and 8 take the result
+  Py_buffer rows;
+  Eigen::VectorXd* tau_d;
+  double velocity_bound;
+};
+
+void plant_dealloc(PlantObject* self) {
+  if (self->rows_o != nullptr) {
+    PyBuffer_Release(&self->rows);
+    Py_DECREF(self->rows_o);
+  }
+  delete self->tau_d;
+  delete self->data;
+  Py_XDECREF(self->owner);
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+// Plant(model, rows, velocity_bound)
+int plant_init(PlantObject* self, PyObject* args, PyObject*) {
+  PyObject *model_o, *rows_o;
+  double bound;
+  if (!PyArg_ParseTuple(args, "O!Od", &ModelType, &model_o, &rows_o, &bound)) return -1;
+  auto* owner = reinterpret_cast<ModelObject*>(model_o);
+  if (!ready(owner)) return -1;
+  if (self->rows_o != nullptr) {
+    PyErr_SetString(PyExc_TypeError, "absmc._native.Plant is initialised once");
+    return -1;
+  }
+  if (owner->model->nq != owner->model->nv) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Plant: the model is not a vector space");
+    return -1;
+  }
+  const Py_ssize_t nv = owner->model->nv;
+  if (PyObject_GetBuffer(rows_o, &self->rows,
+                         PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
+    return -1;
+  Py_INCREF(rows_o);
+  self->rows_o = rows_o;
+  if (self->rows.itemsize != 8 || self->rows.len != 9 * nv * 8) {
+    PyErr_Format(PyExc_ValueError, "absmc._native.Plant: rows must be 9 x %zd float64", nv);
+    return -1;
+  }
+  Py_INCREF(model_o);
+  self->owner = owner;
+  self->data = new pin::Data(*owner->model);
+  self->tau_d = new Eigen::VectorXd(nv);
+  self->velocity_bound = bound;
+  return 0;
+}
+
+// Plant.step(q, v, tau, h, d_first, d_time, k) -> ok, or None when an input is not a
+// C-contiguous float64 array of its size (nothing computed). d_first (nv,): the whole
+// disturbance at the first stage, or None; d_time (3, nv): its time-only part at t, t + h/2,
+// t + h, or None; k (nv,): viscous friction −k ∘ q̇, or None for no disturbance at all.
+PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (self->owner == nullptr) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Plant was not initialised");
+    return nullptr;
+  }
+  if (nargs != 7) {
+    PyErr_SetString(PyExc_TypeError, "step(q, v, tau, h, d_first, d_time, k) takes 7 arguments");
+    return nullptr;
+  }
+  const pin::Model& m = *self->owner->model;
+  pin::Data& data = *self->data;
+  const Py_ssize_t n = m.nv;
+  const double h = PyFloat_AsDouble(args[3]);
+  if (h == -1.0 && PyErr_Occurred()) return nullptr;
+  Buffer q_b, v_b, tau_b, first_b, time_b, k_b;
+  const bool forced = args[6] != Py_None, has_first = args[4] != Py_None,
+             has_time = args[5] != Py_None;
+  if (!q_b.take(args[0], n) || !v_b.take(args[1], n) || !tau_b.take(args[2], n) ||
+      (forced && !k_b.take(args[6], n)) || (has_first && !first_b.take(args[4], n)) ||
+      (has_time && !time_b.take(args[5], 3 * n)))
+    Py_RETURN_NONE;
+  const double *q = q_b.doubles(), *v = v_b.doubles(), *tau = tau_b.doubles();
+  double* r[9];
+  for (int row = 0; row < 9; ++row) r[row] = static_cast<double*>(self->rows.buf) + row * n;
+  Eigen::VectorXd& tau_d = *self->tau_d;
+  static const int time_row[4] = {0, 1, 1, 2};
+  bool ok = true;
+  for (int stage = 0; stage < 4; ++stage) {
+    const double* qs = stage == 0 ? q : r[0];
+    const double* vs = stage == 0 ? v : r[1];
+    if (!forced) {
+      tau_d = Eigen::Map<const Eigen::VectorXd>(tau, n);
+    } else if (stage == 0 && has_first) {
+      for (Py_ssize_t i = 0; i < n; ++i) tau_d[i] = tau[i] + first_b.doubles()[i];
+    } else {  // as _kernels.add_forcing: τ + d_t − k ∘ q̇
+      const double* dt = has_time ? time_b.doubles() + time_row[stage] * n : nullptr;
+      for (Py_ssize_t i = 0; i < n; ++i)
+        tau_d[i] = tau[i] + (dt != nullptr ? dt[i] : 0.0) - k_b.doubles()[i] * vs[i];
+    }
+    pin::aba(m, data, Eigen::Map<const Eigen::VectorXd>(qs, n),
+             Eigen::Map<const Eigen::VectorXd>(vs, n), tau_d);
+    const double* a = data.ddq.data();
+    switch (stage) {  // _kernels.rk4_stage
+      case 0:
+        for (Py_ssize_t i = 0; i < n; ++i) {
+          r[4][i] = a[i];
+          r[0][i] = q[i] + 0.5 * h * v[i];
+          r[1][i] = v[i] + 0.5 * h * a[i];
+          r[2][i] = r[1][i];
+        }
+        break;
+      case 1:
+        for (Py_ssize_t i = 0; i < n; ++i) {
+          r[5][i] = a[i];
+          r[0][i] = q[i] + 0.5 * h * r[2][i];
+          r[1][i] = v[i] + 0.5 * h * a[i];
+          r[3][i] = r[1][i];
+        }
+        break;
+      case 2:
+        for (Py_ssize_t i = 0; i < n; ++i) {
+          r[6][i] = a[i];
+          r[0][i] = q[i] + h * r[3][i];
+          r[1][i] = v[i] + h * a[i];
+        }
+        break;
+      default:
+        for (Py_ssize_t i = 0; i < n; ++i) {
+          r[7][i] = q[i] + h / 6.0 * (v[i] + 2 * r[2][i] + 2 * r[3][i] + r[1][i]);
+          r[8][i] = v[i] + h / 6.0 * (r[4][i] + 2 * r[5][i] + 2 * r[6][i] + a[i]);
+          ok = ok && std::isfinite(r[7][i]) && std::fabs(r[8][i]) <= self->velocity_bound;
+        }
+    }
+  }
+  return PyBool_FromLong(ok);
+}
+
+PyMethodDef plant_methods[] = {
+    {"step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(plant_step)),
+     METH_FASTCALL,
+     "step(q, v, tau, h, d_first, d_time, k) -> ok: one RK4 step of h [s]; the new q, q̇ in "
+     "rows 7 and 8."},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyTypeObject PlantType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
 PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "absmc._native",
                          "Pinocchio's passes and a control step kernel in one compiled call.",
                          -1, nullptr};
@@ -385,13 +535,25 @@ PyMODINIT_FUNC PyInit__native(void) {
   StepType.tp_init = reinterpret_cast<initproc>(step_init);
   StepType.tp_dealloc = reinterpret_cast<destructor>(step_dealloc);
   StepType.tp_methods = step_methods;
-  if (PyType_Ready(&ModelType) < 0 || PyType_Ready(&StepType) < 0) return nullptr;
+  PlantType.tp_name = "absmc._native.Plant";
+  PlantType.tp_doc = "The simulator's RK4 step with Pinocchio's ABA (vector spaces).";
+  PlantType.tp_basicsize = sizeof(PlantObject);
+  PlantType.tp_flags = Py_TPFLAGS_DEFAULT;
+  PlantType.tp_new = PyType_GenericNew;
+  PlantType.tp_init = reinterpret_cast<initproc>(plant_init);
+  PlantType.tp_dealloc = reinterpret_cast<destructor>(plant_dealloc);
+  PlantType.tp_methods = plant_methods;
+  if (PyType_Ready(&ModelType) < 0 || PyType_Ready(&StepType) < 0 ||
+      PyType_Ready(&PlantType) < 0)
+    return nullptr;
   PyObject* mod = PyModule_Create(&moduledef);
   if (mod == nullptr) return nullptr;
   Py_INCREF(&ModelType);
   Py_INCREF(&StepType);
+  Py_INCREF(&PlantType);
   if (PyModule_AddObject(mod, "Model", reinterpret_cast<PyObject*>(&ModelType)) < 0 ||
-      PyModule_AddObject(mod, "Step", reinterpret_cast<PyObject*>(&StepType)) < 0) {
+      PyModule_AddObject(mod, "Step", reinterpret_cast<PyObject*>(&StepType)) < 0 ||
+      PyModule_AddObject(mod, "Plant", reinterpret_cast<PyObject*>(&PlantType)) < 0) {
     Py_DECREF(mod);
     return nullptr;
   }

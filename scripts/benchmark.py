@@ -2,8 +2,10 @@
 
 For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
 
-(a) the Pinocchio passes one ndo_absmc step needs (CRBA, Coriolis matrix, gravity), bare;
-(b) one full step of ndo_absmc (observer and adaptive law included), smc and absmc;
+(a) the Pinocchio passes one ndo_absmc step needs (CRBA, Coriolis matrix, gravity), bare,
+    from Python;
+(b) one full step of ndo_absmc (observer and adaptive law included), smc and absmc, with
+    absmc._native when it is built, and ndo_absmc on Pinocchio's bindings (ABSMC_NATIVE=0);
 (c) one closed-loop simulation period (controller plus the plant's RK4 substeps);
 (d) a 10 s run at 1 kHz end to end, as a real-time factor;
 
@@ -97,28 +99,42 @@ def _plain_step(name, robot, gains, sample):
     return lambda: ctrl(*sample)
 
 
-def _nothing(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os):
+def _nothing(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
     return 0
 
 
 def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
-    """Where (b) − (a) goes for ndo_absmc, as multiples of (a) timed in the same rounds.
+    """Where the compiled ndo_absmc step's time goes, as multiples of (a), same rounds.
 
-    The kernel alone at its entry point, and a kernel that does nothing with the same 14
-    arguments (the call and its unboxing); the rest of (b) − (a) is Python.
+    The extension's ``Step.run`` with the real kernel, and with a kernel that does nothing
+    (Pinocchio's passes compiled, plus the one call); the rest of (b) is Python.
     """
     import numba as nb
+
+    from absmc import native
 
     ctrl = absmc.make_controller("ndo_absmc", robot, gains)
     ctrl.reset(sample[0], sample[1])
     kernel, state = ctrl._kernel_and_state()
-    args = (*sample, *state)
-    compiled = ctrl._k.entry_point(kernel)
-    noop = ctrl._k.entry_point(nb.njit(kernel.signatures[0])(_nothing))
-    _, kernel = paired(reference_calls, lambda: compiled(*args), rounds)
-    _, call = paired(reference_calls, lambda: noop(*args), rounds)
-    return {"kernel_over_a": kernel, "kernel_call_over_a": call,
-            "kernel_work_over_a": kernel - call}
+    model, k = robot.native_model(), ctrl._k
+    if model is None:
+        return {}
+    full = native.step(model, k.native_law(kernel), robot.is_vector_space, k.Z1, state[3:])
+    noop = nb.cfunc(k._NATIVE_SIG)(_nothing)
+    passes = native.step(model, noop.address, robot.is_vector_space, k.Z1, state[3:])
+    _, run = paired(reference_calls, lambda: full(*sample), rounds)
+    _, call = paired(reference_calls, lambda: passes(*sample), rounds)
+    return {"compiled_run_over_a": run, "compiled_passes_and_call_over_a": call,
+            "kernel_work_over_a": run - call}
+
+
+def _bindings_controller(robot, gains):
+    """ndo_absmc on Pinocchio's Python bindings (the path without absmc._native)."""
+    os.environ["ABSMC_NATIVE"] = "0"
+    try:
+        return absmc.make_controller("ndo_absmc", robot.copy(), gains)
+    finally:
+        del os.environ["ABSMC_NATIVE"]
 
 
 def bench_robot(name: str, rounds: int) -> dict:
@@ -136,11 +152,17 @@ def bench_robot(name: str, rounds: int) -> dict:
     out = {"robot": name, "nq": robot.nq, "nv": robot.nv}
     out["a_pinocchio_us"] = timed(pinocchio_calls, rounds)
     out["aba_us"] = timed(lambda: pin.aba(m, d, q, v, tau), rounds)
+    out["compiled"] = robot.native_model() is not None
     for ctrl_name in absmc.CONTROLLERS:
         ctrl = absmc.make_controller(ctrl_name, robot, gains)
         ctrl.reset(q, v)
         t, ratio = paired(pinocchio_calls, lambda c=ctrl: c(*sample), rounds)
         out[f"b_{ctrl_name}_us"], out[f"b_{ctrl_name}_over_a"] = t, ratio
+    bindings = _bindings_controller(robot, gains)
+    bindings.reset(q, v)
+    out["b_bindings_ndo_absmc_us"], out["b_bindings_ndo_absmc_over_a"] = paired(
+        pinocchio_calls, lambda: bindings(*sample), rounds)
+    for ctrl_name in absmc.CONTROLLERS:
         plain = _plain_step(ctrl_name, robot, gains, sample)
         if plain is not None:
             out[f"plain_{ctrl_name}_us"] = timed(plain, max(5, rounds // 3), number=500)
@@ -225,15 +247,16 @@ def rtb_ur5(rounds: int) -> dict:
 def table(results: list[dict]) -> str:
     """The README's Markdown table."""
     rows = ["| robot | (a) Pinocchio [µs] | (b) ndo_absmc [µs] | (b)/(a) | smc, absmc [µs] "
-            "| plain ndo_absmc [µs] | (c) lean / pattern [µs] | (c)/plant ABA "
-            "| (d) 10 s run, real-time factor |",
-            "|---|---|---|---|---|---|---|---|---|"]
+            "| (b)/(a) on the bindings | plain ndo_absmc [µs] | (c) lean / pattern [µs] "
+            "| (c)/plant ABA | (d) 10 s run, real-time factor |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         plain = r.get("plain_ndo_absmc_us")
         rows.append(
             f"| {r['robot']} ({r['nv']} joints) | {r['a_pinocchio_us']:.1f} "
             f"| {r['b_ndo_absmc_us']:.1f} | {r['b_ndo_absmc_over_a']:.2f} "
             f"| {r['b_smc_us']:.1f}, {r['b_absmc_us']:.1f} "
+            f"| {r['b_bindings_ndo_absmc_over_a']:.2f} "
             f"| {'—' if plain is None else f'{plain:.0f}'} "
             f"| {r['c_lean_us']:.1f} / {r['c_paper_pattern_us']:.0f} "
             f"| {r['c_lean_over_plant_aba']:.2f} / {r['c_paper_pattern_over_plant_aba']:.2f} "
@@ -263,10 +286,14 @@ def main(argv=None) -> None:
           f"{PaperScenario().substeps} substeps on the paper arm and {TrackScenario().substeps} "
           "on the others (as absmc paper / absmc track).")
     for r in results:
-        rest = r["b_ndo_absmc_over_a"] - 1.0 - r["kernel_over_a"]
-        print(f"{r['robot']}: (b) − (a) = {r['b_ndo_absmc_over_a'] - 1.0:.2f} (a): kernel work "
-              f"{r['kernel_work_over_a']:.2f}, kernel call and unboxing "
-              f"{r['kernel_call_over_a']:.2f}, Python call and τ's copy {rest:.2f}")
+        if not r["compiled"]:
+            print(f"{r['robot']}: absmc._native is not in use; (b) is the bindings path")
+            continue
+        rest = r["b_ndo_absmc_over_a"] - r["compiled_run_over_a"]
+        print(f"{r['robot']}: (b) = {r['b_ndo_absmc_over_a']:.2f} (a): Pinocchio's passes "
+              f"compiled with the extension's call {r['compiled_passes_and_call_over_a']:.2f}, "
+              f"kernel work {r['kernel_work_over_a']:.2f}, Python call and τ's copy {rest:.2f}; "
+              f"without the extension (b) = {r['b_bindings_ndo_absmc_over_a']:.2f} (a)")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")

@@ -151,4 +151,5 @@ def simulate(name, robot, gains, reference, *, duration, dt=1e-3, disturbance=No
             q, v = _rk4_step(plant, q, v, tau, t + i * hs, hs, disturbance)
     out = {k: np.array(x) for k, x in rec.items()}
     out["mdot_norm_sup"] = None if ctrl.observer is None else ctrl.observer.mdot_norm_sup
+    out["m_max_sup"] = None if ctrl.observer is None else ctrl.observer.m_max_sup
     return out

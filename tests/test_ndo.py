@@ -116,3 +116,29 @@ def test_bad_eps_or_dt_refused(bad):
         absmc.NonlinearDisturbanceObserver(eps=bad, dt=H)
     with pytest.raises(absmc.ConfigurationError):
         absmc.NonlinearDisturbanceObserver(eps=1.0, dt=bad)
+
+
+def test_eigenvalue_checks_skip_only_what_cannot_raise_the_sups():
+    from absmc.controllers import _kernels as k
+
+    n, rng = 6, np.random.default_rng(2)
+    om, os = np.zeros((k.OM_MATS, n, n)), np.zeros(k.OS_SIZE)
+    os[k.OS_MDOT_REF] = os[k.OS_MMAX_REF] = np.inf
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    M0 = Q @ np.diag([10.0, 5, 4, 3, 2, 1]) @ Q.T
+    skew = rng.normal(size=(n, n))
+    C0 = 0.5 * Q @ np.diag([8.0, -3, 2, 1, -1, 0.5]) @ Q.T + (skew - skew.T)
+    uu = np.outer(Q[:, 0], Q[:, 0])  # moving along the top eigenvector makes Weyl's bound tight
+    mdot_sup = m_max_sup = 0.0
+    exact = 0
+    for i in range(600):
+        a = 2 * (1 + i / 600) * np.sin(0.1 * i)  # swings, each a little wider than the last
+        M, C = M0 + a * uu, C0 + 0.5 * a * uu
+        M_ref = om[k.OM_MREF].copy()
+        k._eig_checks(M, C, om, os)
+        exact += not np.array_equal(om[k.OM_MREF], M_ref)
+        mdot_sup = max(mdot_sup, np.abs(np.linalg.eigvalsh(C + C.T)).max())
+        m_max_sup = max(m_max_sup, np.linalg.eigvalsh(M)[-1])
+        assert os[k.OS_MDOT_SUP] == pytest.approx(mdot_sup, rel=1e-12)
+        assert os[k.OS_MMAX_SUP] == pytest.approx(m_max_sup, rel=1e-12)
+    assert exact < 300  # most eigenvalue problems were skipped, none that mattered

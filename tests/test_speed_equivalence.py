@@ -15,18 +15,21 @@ TOL = 1e-12
 FIELDS = ("q", "v", "z1", "tau", "d", "d_hat", "D_hat")
 
 
-def _assert_same(lib: absmc.SimulationResult, plain: dict, tol: float = TOL):
+def _assert_same(lib: absmc.SimulationResult, plain: dict, ctrl=None, tol: float = TOL):
     for name in FIELDS:
         np.testing.assert_allclose(getattr(lib, name), plain[name], rtol=0, atol=tol,
                                    err_msg=name)
     if plain["mdot_norm_sup"] is not None:
         assert lib.info["mdot_norm_sup"] == pytest.approx(plain["mdot_norm_sup"], rel=TOL)
+        if ctrl is not None:  # the eigenvalue checks the bounds skipped lost no sup
+            assert ctrl.observer.m_max_sup == pytest.approx(plain["m_max_sup"], rel=TOL)
 
 
 def _both(name, robot, gains, reference, **kw):
-    lib = absmc.simulate(absmc.make_controller(name, robot, gains), reference, **kw)
+    ctrl = absmc.make_controller(name, robot, gains)
+    lib = absmc.simulate(ctrl, reference, **kw)
     plain = ref.simulate(name, robot, gains, reference, **kw)
-    return lib, plain
+    return lib, plain, ctrl
 
 
 def _paper_kw(duration):
@@ -59,9 +62,9 @@ def _ur5_case():
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
 def test_ur5_run_matches_the_plain_version(name):
     robot, gains, reference = _ur5_case()
-    lib, plain = _both(name, robot, gains, reference, duration=1.0, substeps=2,
+    lib, plain, ctrl = _both(name, robot, gains, reference, duration=1.0, substeps=2,
                        disturbance=absmc.paper_disturbance(0, 6), q0=reference(0.0)[0] + 0.05)
-    _assert_same(lib, plain)
+    _assert_same(lib, plain, ctrl)
 
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
@@ -71,9 +74,9 @@ def test_continuous_joints_match_the_plain_version(name):
     reference = absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot)
     q0 = robot.integrate(reference(0.0)[0], np.array([0.1, 0.1]))
     eta = tuple((3.0 * np.diag(robot.mass_matrix(q0))) ** 2)  # light links: softer η
-    lib, plain = _both(name, robot, absmc.Gains(eta=eta), reference, duration=1.0,
+    lib, plain, ctrl = _both(name, robot, absmc.Gains(eta=eta), reference, duration=1.0,
                        disturbance=absmc.paper_disturbance(0, 2), q0=q0)
-    _assert_same(lib, plain)
+    _assert_same(lib, plain, ctrl)
     np.testing.assert_allclose(np.hypot(lib.q[:, 0], lib.q[:, 1]), 1.0, atol=1e-12)
 
 

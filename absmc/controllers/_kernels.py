@@ -25,8 +25,10 @@ Buffer layouts (rows of one float array, each row of length nv):
 - Controller matrices ``wm`` (2, nv, nv): symmetrised M and the Cholesky factor of M.
 - NDO state ``ov`` rows ``O_DHAT`` (d̂), ``O_PPREV`` (p_{k−1}), ``O_BPREV`` (β_{k−1}),
   ``O_PIV`` (row swaps of the LU), then scratch; ``om`` (OM_MATS, nv, nv): ``hεX``,
-  M_{k−1}, the LU factors of M_{k−1} + hεX, then scratch; ``os`` scalars
-  ``[dt, count, has_prev, mdot_sup, m_max_sup, check_every]``.
+  M_{k−1}, the LU factors of M_{k−1} + hεX, two scratch, then C + Cᵀ and M at the last
+  exact eigenvalue check; ``os`` scalars ``[dt, count, has_prev, mdot_sup, m_max_sup,
+  check_every, mdot_ref, m_max_ref]`` (the last two: ‖C + Cᵀ‖₂ and λmax(M) at those
+  checks, +inf before the first).
 """
 
 from __future__ import annotations
@@ -45,9 +47,11 @@ M_SYM, CHOL = range(2)
 # NDO state rows, matrices and scalars.
 O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X = range(7)
 O_ROWS = 7
-OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z = range(5)
-OM_MATS = 5
-OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY = range(6)
+OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z, OM_AREF, OM_MREF = range(7)
+OM_MATS = 7
+OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_MDOT_REF, OS_MMAX_REF = (
+    range(8))
+OS_SIZE = 8
 
 #: Status codes of the step kernels.
 OK, BAD_INPUT = 0, 1
@@ -226,6 +230,36 @@ def _symmetric_eig_extremes(A, work):
 
 # ---------------------------------------------------------------------------- observer
 @nb.njit(**_JIT)
+def _eig_checks(M, C, om, os):
+    """Raise the sups of ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and λmax(M) with this sample's values.
+
+    The eigenvalues are computed only when an upper bound exceeds the sup: ‖A‖₂ ≤ ‖A‖_F,
+    and (Weyl) ‖A‖₂ ≤ ‖A_ref‖₂ + ‖A − A_ref‖_F, λmax(M) ≤ λmax(M_ref) + ‖M − M_ref‖_F with
+    the matrices of the last exact check, kept in ``om``. Both hold to rounding.
+    """
+    n = M.shape[0]
+    A, Z, A_ref, M_ref = om[OM_A], om[OM_Z], om[OM_AREF], om[OM_MREF]
+    fro_a = fro_m = dist_a = dist_m = 0.0
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = C[i, j] + C[j, i]
+            fro_a += A[i, j] * A[i, j]
+            fro_m += M[i, j] * M[i, j]
+            dist_a += (A[i, j] - A_ref[i, j]) ** 2
+            dist_m += (M[i, j] - M_ref[i, j]) ** 2
+    if min(math.sqrt(fro_a), os[OS_MDOT_REF] + math.sqrt(dist_a)) > os[OS_MDOT_SUP]:
+        mdot_norm, _ = _symmetric_eig_extremes(A, Z)
+        os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
+        os[OS_MDOT_REF] = mdot_norm
+        A_ref[:, :] = A
+    if min(math.sqrt(fro_m), os[OS_MMAX_REF] + math.sqrt(dist_m)) > os[OS_MMAX_SUP]:
+        _, m_max = _symmetric_eig_extremes(M, Z)
+        os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
+        os[OS_MMAX_REF] = m_max
+        M_ref[:, :] = M
+
+
+@nb.njit(**_JIT)
 def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
     """One NDO update (SPEC §3, momentum form); d̂_k lands in ``ov[O_DHAT]``.
 
@@ -263,21 +297,7 @@ def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
     every = int(os[OS_EVERY])
     count = int(os[OS_COUNT])
     if every > 0 and count % every == 0:
-        # ‖A‖₂ ≤ ‖A‖_F and λmax(M) ≤ ‖M‖_F: the eigenvalues only when they could raise a sup
-        A, Z = om[OM_A], om[OM_Z]
-        fro_a = 0.0
-        fro_m = 0.0
-        for i in range(n):
-            for j in range(n):
-                A[i, j] = C[i, j] + C[j, i]
-                fro_a += A[i, j] * A[i, j]
-                fro_m += M[i, j] * M[i, j]
-        if math.sqrt(fro_a) > os[OS_MDOT_SUP]:
-            mdot_norm, _ = _symmetric_eig_extremes(A, Z)
-            os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
-        if math.sqrt(fro_m) > os[OS_MMAX_SUP]:
-            _, m_max = _symmetric_eig_extremes(M, Z)
-            os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
+        _eig_checks(M, C, om, os)
     os[OS_COUNT] = count + 1
     os[OS_HAS_PREV] = 1.0
 
@@ -427,7 +447,7 @@ def _views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
             nb.carray(a_d, nv), nb.farray(M, (nv, nv)), nb.farray(C, (nv, nv)),
             nb.carray(G, nv), nb.carray(w, (W_ROWS, nv)), nb.carray(wm, (2, nv, nv)),
             nb.carray(cs, 6), nb.carray(ov, (O_ROWS, nv)), nb.carray(om, (OM_MATS, nv, nv)),
-            nb.carray(os, 6))
+            nb.carray(os, OS_SIZE))
 
 
 def _absmc_step_c(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):

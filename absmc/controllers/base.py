@@ -241,7 +241,7 @@ class CompiledController(Controller):
     def _no_observer(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observer buffers for a step kernel that runs without the NDO (left untouched)."""
         k, n = self._k, self.robot.nv
-        return np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(6)
+        return np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(k.OS_SIZE)
 
     @abstractmethod
     def _kernel_and_state(self) -> tuple:

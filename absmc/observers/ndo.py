@@ -102,9 +102,10 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         ov = np.zeros((k.O_ROWS, nv))
         om = np.zeros((k.OM_MATS, nv, nv))
         om[k.OM_HEPSX] = self.dt * self.eps * self._X
-        os = np.zeros(6)
+        os = np.zeros(k.OS_SIZE)
         os[k.OS_DT] = self.dt
         os[k.OS_EVERY] = self.mdot_check_every
+        os[k.OS_MDOT_REF] = os[k.OS_MMAX_REF] = np.inf  # no exact check yet
         #: The observer's state as the compiled update reads and writes it (rows and
         #: scalars described in :mod:`absmc.controllers._kernels`): d̂_k, p_{k−1},
         #: β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, hεX, K_{k−1}, the sample count and the

@@ -1,0 +1,196 @@
+"""absmc._native, the compiled step: it is built, its dynamics are Pinocchio's, and both
+paths compute the same runs, controller and plant (issue 5).
+
+No timing: scripts/benchmark.py measures speed.
+"""
+
+import os
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from example_robot_data.robots_loader import ROBOTS
+
+import absmc
+from absmc import native
+
+FIXED_BASE = sorted(name for name, loader in ROBOTS.items()
+                    if not loader.free_flyer and loader.urdf_filename)
+FIELDS = ("q", "v", "z1", "tau", "d_hat", "D_hat")
+
+
+def test_the_extension_is_built():
+    # CI installs with a C++ compiler: a missing extension there is a broken build, not a skip
+    if os.environ.get("ABSMC_NATIVE") == "0":
+        assert not native.enabled()
+    else:
+        assert native.enabled(), "absmc._native was not built: reinstall with a C++ compiler"
+
+
+@pytest.fixture
+def bindings_only(monkeypatch):
+    """Robots made inside the test take Pinocchio's bindings, not the extension."""
+    monkeypatch.setenv("ABSMC_NATIVE", "0")
+
+
+@pytest.mark.parametrize("name", ["paper", "double_pendulum_continuous", *FIXED_BASE])
+def test_compiled_dynamics_are_pinocchios(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # effort limits, meshes: not what this test is about
+        robot = absmc.load_robot(name)
+    model = robot.native_model()
+    assert model is not None, "every arm absmc loads has joint kinds the extension knows"
+    assert (model.nq, model.nv) == (robot.nq, robot.nv)
+    rng = np.random.default_rng(11)
+    data = robot.model.createData()
+    for _ in range(5):
+        q = pin.integrate(robot.model, robot.q_home, rng.uniform(-2, 2, robot.nv))
+        v = rng.uniform(-2, 2, robot.nv)
+        for ours, theirs in zip(native.compiled_dynamics(model, q, v),
+                                native.bindings_dynamics(robot.model, data, q, v), strict=True):
+            np.testing.assert_allclose(ours, theirs, rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(theirs).max()))
+
+
+def test_a_joint_kind_it_lacks_keeps_the_bindings():
+    model = pin.Model()
+    joint = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(joint, pin.Inertia.Random(), pin.SE3.Identity())
+    assert native.flatten(model) is None
+    assert native.native_model(model) is None
+
+
+def test_a_model_that_does_not_match_is_refused_with_a_warning(monkeypatch):
+    robot = absmc.load_robot("ur5")
+    flatten = native.flatten
+
+    def heavier(model):
+        flat = flatten(model)
+        flat["inertias"][2, 0] *= 1.01  # a body 1 % heavier than Pinocchio's
+        return flat
+
+    monkeypatch.setattr(native, "flatten", heavier)
+    with pytest.warns(native.NativeMismatchWarning, match="ur5"):
+        assert native.native_model(robot.model, "ur5") is None
+
+
+def test_switched_off_by_the_environment(bindings_only):
+    assert not native.enabled()
+    assert absmc.load_robot("paper").native_model() is None
+
+
+def test_extension_refuses_malformed_model_arrays():
+    flat = native.flatten(absmc.load_robot("paper").model)
+    with pytest.raises(ValueError, match="placements"):
+        native._native.Model(**{**flat, "placements": flat["placements"][:, :9].copy()})
+    with pytest.raises(ValueError, match="kinds"):
+        native._native.Model(**{**flat, "kinds": flat["kinds"].astype(float)})
+    with pytest.raises(ValueError, match="parent"):
+        native._native.Model(**{**flat, "parents": np.array([0, 5])})
+
+
+class Spring(absmc.Disturbance):
+    """d = −q: depends on the state, so the plant's stages call it from Python."""
+
+    def __call__(self, t, q, v):
+        return -np.asarray(q, float)
+
+
+DISTURBANCES = {
+    "none": lambda nv: None,
+    "paper": lambda nv: absmc.paper_disturbance(0, nv),
+    "paper+viscous": lambda nv: absmc.paper_disturbance(0, nv) + absmc.ViscousFriction(0.5),
+    "viscous+spring": lambda nv: absmc.ViscousFriction(0.5) + Spring(),
+}
+
+
+def _runs(name, robot_name, disturbance, **kw):
+    """The same run on the extension and on the bindings (ABSMC_NATIVE=0)."""
+    results = []
+    for flag in ("1", "0"):
+        os.environ["ABSMC_NATIVE"] = flag
+        try:
+            robot = absmc.load_robot(robot_name)
+            gains = (absmc.Gains.paper() if robot_name == "paper"
+                     else absmc.Gains.for_robot(robot))
+            reference = (absmc.paper_reference() if robot_name == "paper" else
+                         absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot))
+            ctrl = absmc.make_controller(name, robot, gains)
+            results.append(absmc.simulate(ctrl, reference,
+                                          disturbance=DISTURBANCES[disturbance](robot.nv), **kw))
+            assert (robot.native_model() is not None) == (flag == "1")
+        finally:
+            del os.environ["ABSMC_NATIVE"]
+    return results
+
+
+def _assert_same(compiled, bindings):
+    for field in FIELDS:
+        a, b = getattr(compiled, field), getattr(bindings, field)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=field)
+
+
+@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("robot_name", ["paper", "ur5", "double_pendulum_continuous"])
+def test_both_paths_compute_the_same_run(name, robot_name):
+    _assert_same(*_runs(name, robot_name, "paper", duration=1.0, substeps=2))
+
+
+@pytest.mark.parametrize("disturbance", list(DISTURBANCES))
+def test_both_plants_compute_the_same_run_under_every_kind_of_disturbance(disturbance):
+    _assert_same(*_runs("ndo_absmc", "ur5", disturbance, duration=0.5, substeps=3))
+
+
+class StridedTorque(absmc.NDOABSMC):
+    """Returns τ as a strided view, which the compiled plant does not take as it is."""
+
+    def __call__(self, *args):
+        return np.repeat(super().__call__(*args), 2)[::2]
+
+
+def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant():
+    robot = absmc.load_robot("ur5")
+    reference = absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot)
+    runs = [absmc.simulate(cls(robot), reference, duration=0.2)
+            for cls in (absmc.NDOABSMC, StridedTorque)]
+    _assert_same(*runs)
+
+
+def test_plant_refuses_buffers_of_the_wrong_size():
+    model = absmc.load_robot("ur5").native_model()
+    with pytest.raises(ValueError, match="9 x 6"):
+        native.plant_step(model, np.zeros((8, 6)), 1e3)
+    step = native.plant_step(model, np.zeros((9, 6)), 1e3)
+    assert step(np.zeros(5), np.zeros(6), np.zeros(6), 1e-3, None, None, None) is None
+    assert step(np.zeros(6), np.zeros(6), np.zeros(6), 1e-3, None, None, None) is True
+    with pytest.raises(ValueError, match="vector space"):
+        native.plant_step(absmc.load_robot("kinova").native_model(), np.zeros((9, 6)), 1e3)
+
+
+@pytest.mark.parametrize("convert", [
+    lambda a: a.astype(np.float32), list, lambda a: np.repeat(a, 2)[::2],
+    lambda a: np.asfortranarray(np.stack([a, a]))[0]])
+def test_inputs_the_extension_refuses_are_converted(convert):
+    robot = absmc.load_robot("ur5")
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-1, 1, (5, 6)).astype(np.float32).astype(float)  # exact in float32
+    a, b = absmc.NDOABSMC(robot), absmc.NDOABSMC(robot)
+    a.reset(x[0])
+    b.reset(x[0])
+    for _ in range(3):
+        np.testing.assert_array_equal(a(*(convert(r) for r in x)), b(*x))
+
+
+def test_bad_inputs_raise_the_usual_errors_on_the_extension():
+    robot = absmc.load_robot("ur5")
+    assert robot.native_model() is not None
+    ctrl = absmc.ABSMC(robot)
+    ctrl.reset(robot.q_home)
+    good = [robot.q_home, np.zeros(6), robot.q_home, np.zeros(6), np.zeros(6)]
+    with pytest.raises(absmc.ShapeError):
+        ctrl(np.zeros(5), *good[1:])
+    with pytest.raises(absmc.NonFiniteError):
+        ctrl(good[0], np.full(6, np.inf), *good[2:])
+    with pytest.raises(absmc.NonFiniteError):
+        ctrl(*good[:4], np.full(6, np.nan))
