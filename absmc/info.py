@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from absmc import native
 from absmc.gains import Gains
 from absmc.joints import mimic_joints
 from absmc.robot import Robot
@@ -56,6 +57,7 @@ def robot_info(robot: Robot) -> str:
             f"{f} follows {lead} (×{mult:g} + {off:g})" for f, (lead, mult, off) in mimics.items()))
     lines.append("")
     lines.append(f"home configuration: {np.round(robot.q_home, 4).tolist()}")
+    lines.append(f"control step: {native.describe(robot)}")
     gains = Gains.for_robot(robot)
     lines.append("default gains (Gains.for_robot, SPEC §7 rule): "
                  + ", ".join(f"{k}={_gain(v)}" for k, v in gains.to_dict().items()))

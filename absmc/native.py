@@ -49,6 +49,19 @@ def enabled() -> bool:
     return _native is not None and os.environ.get("ABSMC_NATIVE", "1") != "0"
 
 
+def describe(robot) -> str:
+    """Which path a robot's control step and plant take, for ``absmc info``."""
+    if robot.native_model() is not None:
+        return "compiled (absmc._native: Pinocchio's passes and the law in one call)"
+    if _native is None:
+        why = "absmc._native is not built"
+    elif not enabled():
+        why = "ABSMC_NATIVE=0"
+    else:
+        why = "a joint kind absmc._native lacks, or its dynamics did not match"
+    return f"Pinocchio's Python bindings, then the compiled law ({why})"
+
+
 def flatten(model: pin.Model) -> dict[str, np.ndarray] | None:
     """The numbers that rebuild ``model``'s dynamics, or ``None`` for an unknown joint kind.
 

@@ -132,9 +132,11 @@ def _bindings_controller(robot, gains):
     """ndo_absmc on Pinocchio's Python bindings (the path without absmc._native)."""
     os.environ["ABSMC_NATIVE"] = "0"
     try:
-        return absmc.make_controller("ndo_absmc", robot.copy(), gains)
+        bindings = robot.copy()
+        assert bindings.native_model() is None  # decided now, for this robot copy
     finally:
         del os.environ["ABSMC_NATIVE"]
+    return absmc.make_controller("ndo_absmc", bindings, gains)
 
 
 def bench_robot(name: str, rounds: int) -> dict:

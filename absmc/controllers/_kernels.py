@@ -63,17 +63,34 @@ _mat = nb.float64[:, :]
 _mat3 = nb.float64[:, :, :]
 
 
+def _fixed(signature):
+    """Njit a kernel that has one signature, compiled on first use (:func:`entry_point`).
+
+    Compiling only what a run uses keeps the first start after install short: the path
+    through absmc._native never needs the step kernels' own entry points.
+    """
+    def decorate(fn):
+        kernel = nb.njit(**_JIT)(fn)
+        kernel.fixed_signature = signature
+        return kernel
+    return decorate
+
+
 def entry_point(kernel):
-    """The compiled function behind a kernel with one fixed signature.
+    """The compiled function behind a kernel of :func:`_fixed`, compiled (or loaded) now.
 
     Calling it skips numba's per-call type dispatch (about 0.4 µs of a 14-argument
-    call); an argument of the wrong type still raises TypeError. The dispatcher itself
-    when numba does not expose the entry point.
+    call); an argument of the wrong type raises TypeError, as calling the kernel itself
+    then does (no other signature is compiled). The kernel itself when numba does not
+    expose the entry point.
     """
+    signature = kernel.fixed_signature
+    if signature.args not in kernel.overloads:
+        kernel.compile(signature)
+        kernel.disable_compile()
     try:
-        (compiled,) = kernel.overloads.values()
-        return compiled.entry_point
-    except (AttributeError, ValueError):
+        return kernel.overloads[signature.args].entry_point
+    except AttributeError:
         return kernel
 
 
@@ -381,8 +398,8 @@ def _smc_law(v, a_d, C, G, w, wm, cs):
     cs[CS_HAS_TAU] = 1.0
 
 
-# The step kernels have fixed signatures: an input of another dtype or rank is a TypeError
-# (the controller then converts it) instead of a new compilation.
+# The step kernels have fixed signatures (:func:`_fixed`): an input of another dtype or rank
+# is a TypeError (the controller then converts it) instead of a new compilation.
 _STEP_SIG = nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat,
                      _mat3, _vec)
 @nb.njit(**_JIT)
@@ -393,7 +410,7 @@ def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     return OK
 
 
-@nb.njit(_STEP_SIG, **_JIT)
+@_fixed(_STEP_SIG)
 def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     """One whole adaptive backstepping SMC period from the measured state and reference.
 
@@ -416,7 +433,7 @@ def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     return OK
 
 
-@nb.njit(_STEP_SIG, **_JIT)
+@_fixed(_STEP_SIG)
 def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`.
 
@@ -471,14 +488,14 @@ def native_law(kernel) -> int:
 
 
 # ---------------------------------------------------------------------------- simulator
-@nb.njit(nb.void(_vec, _vec, _vec, _vec, _vec), **_JIT)
+@_fixed(nb.void(_vec, _vec, _vec, _vec, _vec))
 def add_forcing(tau, d_time, k, v, out):
     """Out = τ + d_t − k ∘ q̇: torque, the time-only disturbance and viscous friction."""
     for i in range(out.shape[0]):
         out[i] = tau[i] + d_time[i] - k[i] * v[i]
 
 
-@nb.njit(nb.boolean(nb.int64, nb.float64, _vec, _vec, _vec, _mat, nb.float64), **_JIT)
+@_fixed(nb.boolean(nb.int64, nb.float64, _vec, _vec, _vec, _mat, nb.float64))
 def rk4_stage(stage, h, q, v, a, r, velocity_bound):
     """Advance classical RK4 on a vector space (q ⊕ dq = q + dq) past one stage's q̈ = ``a``.
 
