@@ -1,7 +1,8 @@
 """The robot model: one class owns a Pinocchio model and data.
 
-:class:`Robot` is the only place in absmc that calls Pinocchio's dynamics. Controllers
-and the simulator ask it for M(q), C(q, q̇), G(q), M⁻¹(q) and forward dynamics.
+:class:`Robot` owns the model: it answers M(q), C(q, q̇), G(q), M⁻¹(q) and forward
+dynamics through Pinocchio's bindings, and hands the compiled paths (the controllers' step,
+the simulator's RK4) its data views or its copy in absmc._native (:meth:`native_model`).
 """
 
 from __future__ import annotations
@@ -376,9 +377,10 @@ class Robot:
     def update_dynamics(self, q: np.ndarray, v: np.ndarray) -> None:
         """Fill M (CRBA), C (Coriolis matrix) and G in the robot's data at (q, q̇).
 
-        Three Pinocchio passes and no copies, the ones the controllers' step makes (SPEC
-        §8). Read the results through :meth:`dynamics_views`. No input checks: q, q̇ must already be
-        float vectors of sizes nq, nv (Pinocchio raises TypeError/ValueError otherwise).
+        Three Pinocchio passes and no copies, the ones the controllers' step makes without
+        absmc._native (SPEC §8). Read the results through :meth:`dynamics_views`. No input
+        checks: q, q̇ must already be float vectors of sizes nq, nv (Pinocchio raises
+        TypeError/ValueError otherwise).
         """
         pin.crba(self.model, self.data, q)
         pin.computeCoriolisMatrix(self.model, self.data, q, v)

@@ -211,10 +211,11 @@ def bench_robot(name: str, rounds: int) -> dict:
 
 
 def startup_costs() -> dict:
-    """``import absmc``, and the first controller with numba's cache warm and cold [s]."""
+    """``import absmc``, and a first controller's first step, numba's cache warm and cold [s]."""
     code = ("import time; t0 = time.perf_counter(); import absmc; t1 = time.perf_counter(); "
-            "absmc.NDOABSMC(absmc.load_robot('paper')); t2 = time.perf_counter(); "
-            "print(t1 - t0, t2 - t1)")
+            "c = absmc.NDOABSMC(absmc.load_robot('paper')); c.reset([0.1, 0.1]); "
+            "c([0.1, 0.1], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]); "
+            "t2 = time.perf_counter(); print(t1 - t0, t2 - t1)")
 
     def run(env=None):
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -225,8 +226,8 @@ def startup_costs() -> dict:
     with tempfile.TemporaryDirectory() as cache:
         cold = run({**os.environ, "NUMBA_CACHE_DIR": cache})
     return {"import_absmc_s": float(np.median([w[0] for w in warm])),
-            "first_controller_warm_cache_s": float(np.median([w[1] for w in warm])),
-            "first_controller_cold_cache_s": cold[1]}
+            "first_step_warm_cache_s": float(np.median([w[1] for w in warm])),
+            "first_step_cold_cache_s": cold[1]}
 
 
 def rtb_ur5(rounds: int) -> dict:

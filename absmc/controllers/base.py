@@ -134,12 +134,14 @@ def compiled_kernels():
 class CompiledController(Controller):
     """A controller whose whole period runs as one compiled kernel on preallocated buffers.
 
-    The fast path (SPEC §8): three Pinocchio passes fill M, C and G in the robot's data
-    (:meth:`Robot.update_dynamics`), then one kernel checks the inputs, forms z1 and ż1 and
-    runs the law, the observer and the adaptive law; nothing is allocated but the returned
-    copy of τ. Inputs that are not float arrays of the right sizes, or not finite, fall
-    back to the usual checks, which convert them or raise the usual ShapeError or
-    NonFiniteError.
+    The fast path (SPEC §8): three Pinocchio passes give M, C and G, then one kernel checks
+    the inputs, forms z1 and ż1 and runs the law, the observer and the adaptive law;
+    nothing is allocated but the returned copy of τ. With absmc._native (:mod:`absmc.native`)
+    the passes and the kernel are one compiled call on the extension's own data; without
+    it the passes fill the robot's data through Pinocchio's bindings
+    (:meth:`Robot.update_dynamics`). Inputs that are not float arrays of the right sizes,
+    or not finite, fall back to the usual checks, which convert them or raise the usual
+    ShapeError or NonFiniteError.
 
     The kernel runs only when the class that defines :meth:`_law` also defines
     :meth:`_kernel_and_state`: a subclass that overrides :meth:`_law` gets the generic path
