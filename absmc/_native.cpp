@@ -146,6 +146,10 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
                                    &kinds_o, &parents_o, &axes_o, &placements_o, &inertias_o,
                                    &armature_o, &gravity_o))
     return -1;
+  if (self->model != nullptr) {  // a Step may hold this model: it is never replaced
+    PyErr_SetString(PyExc_TypeError, "absmc._native.Model is initialised once");
+    return -1;
+  }
   Py_ssize_t nj = PyObject_Length(kinds_o);
   if (nj < 0) return -1;
   Buffer kinds, parents, axes, placements, inertias, gravity, armature;
@@ -182,8 +186,6 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
   }
   for (int k = 0; k < model->nv; ++k) model->armature[k] = armature.doubles()[k];
   for (int k = 0; k < 3; ++k) model->gravity.linear()[k] = gravity.doubles()[k];
-  delete self->data;
-  delete self->model;
   self->model = model;
   self->data = new pin::Data(*model);
   return 0;

@@ -88,6 +88,9 @@ def test_extension_refuses_malformed_model_arrays():
         native._native.Model(**{**flat, "kinds": flat["kinds"].astype(float)})
     with pytest.raises(ValueError, match="parent"):
         native._native.Model(**{**flat, "parents": np.array([0, 5])})
+    model = native._native.Model(**flat)
+    with pytest.raises(TypeError, match="once"):  # a Step may hold it
+        model.__init__(**flat)
 
 
 class Spring(absmc.Disturbance):
