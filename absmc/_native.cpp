@@ -32,6 +32,7 @@
 #include <cstdint>
 #include <exception>
 #include <string>
+#include <utility>
 
 namespace pin = pinocchio;
 
@@ -517,47 +518,47 @@ PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "absmc._native",
                          "Pinocchio's passes and a control step kernel in one compiled call.",
                          -1, nullptr};
 
+// Fill in one of the module's types and make it ready; false with a Python error on failure.
+template <typename Object>
+bool ready_type(PyTypeObject& type, const char* name, const char* doc,
+                int (*init)(Object*, PyObject*, PyObject*), void (*dealloc)(Object*),
+                PyMethodDef* methods, PyGetSetDef* getset = nullptr) {
+  type.tp_name = name;
+  type.tp_doc = doc;
+  type.tp_basicsize = sizeof(Object);
+  type.tp_flags = Py_TPFLAGS_DEFAULT;
+  type.tp_new = PyType_GenericNew;
+  type.tp_init = reinterpret_cast<initproc>(init);
+  type.tp_dealloc = reinterpret_cast<destructor>(dealloc);
+  type.tp_methods = methods;
+  type.tp_getset = getset;
+  return PyType_Ready(&type) == 0;
+}
+
 }  // namespace
 
 PyMODINIT_FUNC PyInit__native(void) {
-  ModelType.tp_name = "absmc._native.Model";
-  ModelType.tp_doc = "A Pinocchio model rebuilt from absmc.native.flatten's arrays.";
-  ModelType.tp_basicsize = sizeof(ModelObject);
-  ModelType.tp_flags = Py_TPFLAGS_DEFAULT;
-  ModelType.tp_new = PyType_GenericNew;
-  ModelType.tp_init = reinterpret_cast<initproc>(model_init);
-  ModelType.tp_dealloc = reinterpret_cast<destructor>(model_dealloc);
-  ModelType.tp_methods = model_methods;
-  ModelType.tp_getset = model_getset;
-  StepType.tp_name = "absmc._native.Step";
-  StepType.tp_doc = "One control period: Pinocchio's passes and the law's kernel.";
-  StepType.tp_basicsize = sizeof(StepObject);
-  StepType.tp_flags = Py_TPFLAGS_DEFAULT;
-  StepType.tp_new = PyType_GenericNew;
-  StepType.tp_init = reinterpret_cast<initproc>(step_init);
-  StepType.tp_dealloc = reinterpret_cast<destructor>(step_dealloc);
-  StepType.tp_methods = step_methods;
-  PlantType.tp_name = "absmc._native.Plant";
-  PlantType.tp_doc = "The simulator's RK4 step with Pinocchio's ABA (vector spaces).";
-  PlantType.tp_basicsize = sizeof(PlantObject);
-  PlantType.tp_flags = Py_TPFLAGS_DEFAULT;
-  PlantType.tp_new = PyType_GenericNew;
-  PlantType.tp_init = reinterpret_cast<initproc>(plant_init);
-  PlantType.tp_dealloc = reinterpret_cast<destructor>(plant_dealloc);
-  PlantType.tp_methods = plant_methods;
-  if (PyType_Ready(&ModelType) < 0 || PyType_Ready(&StepType) < 0 ||
-      PyType_Ready(&PlantType) < 0)
+  if (!ready_type(ModelType, "absmc._native.Model",
+                  "A Pinocchio model rebuilt from absmc.native.flatten's arrays.", model_init,
+                  model_dealloc, model_methods, model_getset) ||
+      !ready_type(StepType, "absmc._native.Step",
+                  "One control period: Pinocchio's passes and the law's kernel.", step_init,
+                  step_dealloc, step_methods) ||
+      !ready_type(PlantType, "absmc._native.Plant",
+                  "The simulator's RK4 step with Pinocchio's ABA (vector spaces).", plant_init,
+                  plant_dealloc, plant_methods))
     return nullptr;
   PyObject* mod = PyModule_Create(&moduledef);
   if (mod == nullptr) return nullptr;
-  Py_INCREF(&ModelType);
-  Py_INCREF(&StepType);
-  Py_INCREF(&PlantType);
-  if (PyModule_AddObject(mod, "Model", reinterpret_cast<PyObject*>(&ModelType)) < 0 ||
-      PyModule_AddObject(mod, "Step", reinterpret_cast<PyObject*>(&StepType)) < 0 ||
-      PyModule_AddObject(mod, "Plant", reinterpret_cast<PyObject*>(&PlantType)) < 0) {
-    Py_DECREF(mod);
-    return nullptr;
+  const std::pair<const char*, PyTypeObject*> types[] = {
+      {"Model", &ModelType}, {"Step", &StepType}, {"Plant", &PlantType}};
+  for (const auto& [name, type] : types) {
+    Py_INCREF(type);
+    if (PyModule_AddObject(mod, name, reinterpret_cast<PyObject*>(type)) < 0) {
+      Py_DECREF(type);
+      Py_DECREF(mod);
+      return nullptr;
+    }
   }
   return mod;
 }
