@@ -50,7 +50,7 @@ def enabled() -> bool:
 
 
 def describe(robot) -> str:
-    """Which path a robot's control step and plant take, for ``absmc info``."""
+    """Which path a robot's control step takes, for ``absmc info``."""
     if robot.native_model() is not None:
         return "compiled (absmc._native: Pinocchio's passes and the law in one call)"
     if _native is None:
