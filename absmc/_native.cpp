@@ -368,58 +368,69 @@ PyMethodDef step_methods[] = {
 PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
 // ------------------------------------------------------------------------------ Plant
-// The simulator's RK4 step on a vector space (q ⊕ dq = q + dq): Pinocchio's ABA at the four
-// stages and the arithmetic of _kernels.rk4_stage, term for term in its order.
+// The simulator's RK4 step (absmc/simulate.py): Pinocchio's ABA at the four stages and the
+// stages' arithmetic term for term in the order of _RK4._step_manifold, with q ⊕ dq =
+// pin::integrate (on a vector space exactly q + dq, so also _kernels.rk4_stage's numbers).
 struct PlantObject {
   PyObject_HEAD
   ModelObject* owner;
   pin::Data* data;
-  PyObject* rows_o;  // (9, nv) rows: as rk4_stage's r; rows 7 and 8 take the result
-  Py_buffer rows;
-  Eigen::VectorXd* tau_d;
+  PyObject* out_o[2];  // the step's result q_next (nq,), q̇_next (nv,)
+  Py_buffer out[2];
+  // scratch: the stage state (q_s, q̇_s), q̇₂, q̇₃, q̈₁…q̈₃, the stage torque, a tangent step
+  Eigen::VectorXd *q_s, *v_s, *v2, *v3, *a1, *a2, *a3, *tau_d, *dq;
   double velocity_bound;
 };
 
 void plant_dealloc(PlantObject* self) {
-  if (self->rows_o != nullptr) {
-    PyBuffer_Release(&self->rows);
-    Py_DECREF(self->rows_o);
+  for (int k = 0; k < 2; ++k) {
+    if (self->out_o[k] != nullptr) {
+      PyBuffer_Release(&self->out[k]);
+      Py_DECREF(self->out_o[k]);
+    }
   }
-  delete self->tau_d;
+  for (Eigen::VectorXd* x : {self->q_s, self->v_s, self->v2, self->v3, self->a1, self->a2,
+                             self->a3, self->tau_d, self->dq})
+    delete x;
   delete self->data;
   Py_XDECREF(self->owner);
   Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
 }
 
-// Plant(model, rows, velocity_bound)
+// Plant(model, q_next, v_next, velocity_bound)
 int plant_init(PlantObject* self, PyObject* args, PyObject*) {
-  PyObject *model_o, *rows_o;
+  PyObject *model_o, *out_o[2];
   double bound;
-  if (!PyArg_ParseTuple(args, "O!Od", &ModelType, &model_o, &rows_o, &bound)) return -1;
+  if (!PyArg_ParseTuple(args, "O!OOd", &ModelType, &model_o, &out_o[0], &out_o[1], &bound))
+    return -1;
   auto* owner = reinterpret_cast<ModelObject*>(model_o);
   if (!ready(owner)) return -1;
-  if (self->rows_o != nullptr) {
+  if (self->owner != nullptr || self->out_o[0] != nullptr) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.Plant is initialised once");
     return -1;
   }
-  if (owner->model->nq != owner->model->nv) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.Plant: the model is not a vector space");
-    return -1;
-  }
-  const Py_ssize_t nv = owner->model->nv;
-  if (PyObject_GetBuffer(rows_o, &self->rows,
-                         PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
-    return -1;
-  Py_INCREF(rows_o);
-  self->rows_o = rows_o;
-  if (self->rows.itemsize != 8 || self->rows.len != 9 * nv * 8) {
-    PyErr_Format(PyExc_ValueError, "absmc._native.Plant: rows must be 9 x %zd float64", nv);
-    return -1;
+  const Py_ssize_t nq = owner->model->nq, nv = owner->model->nv;
+  const Py_ssize_t sizes[2] = {nq, nv};
+  for (int k = 0; k < 2; ++k) {
+    if (PyObject_GetBuffer(out_o[k], &self->out[k],
+                           PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
+      return -1;  // plant_dealloc releases what was taken
+    Py_INCREF(out_o[k]);
+    self->out_o[k] = out_o[k];
+    if (self->out[k].itemsize != 8 || self->out[k].len != sizes[k] * 8) {
+      PyErr_Format(PyExc_ValueError,
+                   "absmc._native.Plant: q_next and v_next must hold %zd and %zd float64", nq,
+                   nv);
+      return -1;
+    }
   }
   Py_INCREF(model_o);
   self->owner = owner;
   self->data = new pin::Data(*owner->model);
-  self->tau_d = new Eigen::VectorXd(nv);
+  self->q_s = new Eigen::VectorXd(nq);
+  for (Eigen::VectorXd** x : {&self->v_s, &self->v2, &self->v3, &self->a1, &self->a2,
+                              &self->a3, &self->tau_d, &self->dq})
+    *x = new Eigen::VectorXd(nv);
   self->velocity_bound = bound;
   return 0;
 }
@@ -428,6 +439,7 @@ int plant_init(PlantObject* self, PyObject* args, PyObject*) {
 // C-contiguous float64 array of its size (nothing computed). d_first (nv,): the whole
 // disturbance at the first stage, or None; d_time (3, nv): its time-only part at t, t + h/2,
 // t + h, or None; k (nv,): viscous friction −k ∘ q̇, or None for no disturbance at all.
+// q and v may be the result buffers themselves.
 PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs) {
   if (self->owner == nullptr) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.Plant was not initialised");
@@ -439,27 +451,27 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
   }
   const pin::Model& m = *self->owner->model;
   pin::Data& data = *self->data;
-  const Py_ssize_t n = m.nv;
+  const Py_ssize_t nq = m.nq, n = m.nv;
   const double h = PyFloat_AsDouble(args[3]);
   if (h == -1.0 && PyErr_Occurred()) return nullptr;
   Buffer q_b, v_b, tau_b, first_b, time_b, k_b;
   const bool forced = args[6] != Py_None, has_first = args[4] != Py_None,
              has_time = args[5] != Py_None;
-  if (!q_b.take(args[0], n) || !v_b.take(args[1], n) || !tau_b.take(args[2], n) ||
+  if (!q_b.take(args[0], nq) || !v_b.take(args[1], n) || !tau_b.take(args[2], n) ||
       (forced && !k_b.take(args[6], n)) || (has_first && !first_b.take(args[4], n)) ||
       (has_time && !time_b.take(args[5], 3 * n)))
     Py_RETURN_NONE;
-  const double *q = q_b.doubles(), *v = v_b.doubles(), *tau = tau_b.doubles();
-  double* r[9];
-  for (int row = 0; row < 9; ++row) r[row] = static_cast<double*>(self->rows.buf) + row * n;
-  Eigen::VectorXd& tau_d = *self->tau_d;
+  using Vec = Eigen::Map<const Eigen::VectorXd>;
+  const Vec q(q_b.doubles(), nq), v(v_b.doubles(), n), tau(tau_b.doubles(), n);
+  Eigen::VectorXd &q_s = *self->q_s, &v_s = *self->v_s, &v2 = *self->v2, &v3 = *self->v3;
+  Eigen::VectorXd &a1 = *self->a1, &a2 = *self->a2, &a3 = *self->a3;
+  Eigen::VectorXd &tau_d = *self->tau_d, &dq = *self->dq;
   static const int time_row[4] = {0, 1, 1, 2};
-  bool ok = true;
-  for (int stage = 0; stage < 4; ++stage) {
-    const double* qs = stage == 0 ? q : r[0];
-    const double* vs = stage == 0 ? v : r[1];
+
+  // q̈ at one stage, from the state (qs, vs): ABA under τ plus the disturbance there.
+  auto accel = [&](int stage, const auto& qs, const auto& vs) -> const Eigen::VectorXd& {
     if (!forced) {
-      tau_d = Eigen::Map<const Eigen::VectorXd>(tau, n);
+      tau_d = tau;
     } else if (stage == 0 && has_first) {
       for (Py_ssize_t i = 0; i < n; ++i) tau_d[i] = tau[i] + first_b.doubles()[i];
     } else {  // as _kernels.add_forcing: τ + d_t − k ∘ q̇
@@ -467,49 +479,37 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
       for (Py_ssize_t i = 0; i < n; ++i)
         tau_d[i] = tau[i] + (dt != nullptr ? dt[i] : 0.0) - k_b.doubles()[i] * vs[i];
     }
-    pin::aba(m, data, Eigen::Map<const Eigen::VectorXd>(qs, n),
-             Eigen::Map<const Eigen::VectorXd>(vs, n), tau_d);
-    const double* a = data.ddq.data();
-    switch (stage) {  // _kernels.rk4_stage
-      case 0:
-        for (Py_ssize_t i = 0; i < n; ++i) {
-          r[4][i] = a[i];
-          r[0][i] = q[i] + 0.5 * h * v[i];
-          r[1][i] = v[i] + 0.5 * h * a[i];
-          r[2][i] = r[1][i];
-        }
-        break;
-      case 1:
-        for (Py_ssize_t i = 0; i < n; ++i) {
-          r[5][i] = a[i];
-          r[0][i] = q[i] + 0.5 * h * r[2][i];
-          r[1][i] = v[i] + 0.5 * h * a[i];
-          r[3][i] = r[1][i];
-        }
-        break;
-      case 2:
-        for (Py_ssize_t i = 0; i < n; ++i) {
-          r[6][i] = a[i];
-          r[0][i] = q[i] + h * r[3][i];
-          r[1][i] = v[i] + h * a[i];
-        }
-        break;
-      default:
-        for (Py_ssize_t i = 0; i < n; ++i) {
-          r[7][i] = q[i] + h / 6.0 * (v[i] + 2 * r[2][i] + 2 * r[3][i] + r[1][i]);
-          r[8][i] = v[i] + h / 6.0 * (r[4][i] + 2 * r[5][i] + 2 * r[6][i] + a[i]);
-          ok = ok && std::isfinite(r[7][i]) && std::fabs(r[8][i]) <= self->velocity_bound;
-        }
-    }
-  }
+    pin::aba(m, data, qs, vs, tau_d);
+    return data.ddq;
+  };
+  a1 = accel(0, q, v);
+  dq = 0.5 * h * v;
+  pin::integrate(m, q, dq, q_s);
+  v2 = v + 0.5 * h * a1;
+  a2 = accel(1, q_s, v2);
+  dq = 0.5 * h * v2;
+  pin::integrate(m, q, dq, q_s);
+  v3 = v + 0.5 * h * a2;
+  a3 = accel(2, q_s, v3);
+  dq = h * v3;
+  pin::integrate(m, q, dq, q_s);
+  v_s = v + h * a3;
+  const Eigen::VectorXd& a4 = accel(3, q_s, v_s);
+  // the result, through scratch: q and v may be the result buffers
+  dq = h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v_s);
+  pin::integrate(m, q, dq, q_s);
+  v_s = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+  Eigen::Map<Eigen::VectorXd>(static_cast<double*>(self->out[0].buf), nq) = q_s;
+  Eigen::Map<Eigen::VectorXd>(static_cast<double*>(self->out[1].buf), n) = v_s;
+  const bool ok = q_s.allFinite() && (v_s.array().abs() <= self->velocity_bound).all();
   return PyBool_FromLong(ok);
 }
 
 PyMethodDef plant_methods[] = {
     {"step", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(plant_step)),
      METH_FASTCALL,
-     "step(q, v, tau, h, d_first, d_time, k) -> ok: one RK4 step of h [s]; the new q, q̇ in "
-     "rows 7 and 8."},
+     "step(q, v, tau, h, d_first, d_time, k) -> ok: one RK4 step of h [s] into the result "
+     "buffers."},
     {nullptr, nullptr, 0, nullptr}};
 
 PyTypeObject PlantType = {PyVarObject_HEAD_INIT(nullptr, 0)};
@@ -545,7 +545,7 @@ PyMODINIT_FUNC PyInit__native(void) {
                   "One control period: Pinocchio's passes and the law's kernel.", step_init,
                   step_dealloc, step_methods) ||
       !ready_type(PlantType, "absmc._native.Plant",
-                  "The simulator's RK4 step with Pinocchio's ABA (vector spaces).", plant_init,
+                  "The simulator's RK4 step with Pinocchio's ABA.", plant_init,
                   plant_dealloc, plant_methods))
     return nullptr;
   PyObject* mod = PyModule_Create(&moduledef);

@@ -157,14 +157,15 @@ def step(native, address: int, vector_space: bool, z1_row: int, state):
     return _native.Step(native, address, vector_space, z1_row, *state).run
 
 
-def plant_step(native, rows: np.ndarray, velocity_bound: float):
+def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):
     """A bound ``step(q, v, tau, h, d_first, d_time, k) -> ok`` of the simulator's RK4.
 
-    Pinocchio's ABA at the four stages and ``_kernels.rk4_stage``'s arithmetic, on a vector
-    space; the new q, q̇ land in ``rows[7]``, ``rows[8]`` (``rows``: (9, nv) float64). The
-    stage torques are τ (``k`` None: no disturbance), τ + ``d_first`` at the first stage
-    when given, else τ + d_t − k ∘ q̇ with d_t the row of ``d_time`` (3, nv) for the stage
-    time (or 0). ``ok``: finite, |q̇_i| ≤ ``velocity_bound``; ``None`` when an input is not
-    a C-contiguous float64 array of its size.
+    Pinocchio's ABA at the four stages and the stages' arithmetic of
+    ``absmc.simulate._RK4`` (q ⊕ dq by ``pin::integrate``); the new q, q̇ land in
+    ``q_next`` (nq,) and ``v_next`` (nv,), which may also be the step's q and q̇. The stage
+    torques are τ (``k`` None: no disturbance), τ + ``d_first`` at the first stage when
+    given, else τ + d_t − k ∘ q̇ with d_t the row of ``d_time`` (3, nv) for the stage time
+    (or 0). ``ok``: finite, |q̇_i| ≤ ``velocity_bound``; ``None`` when an input is not a
+    C-contiguous float64 array of its size.
     """
-    return _native.Plant(native, rows, velocity_bound).step
+    return _native.Plant(native, q_next, v_next, velocity_bound).step

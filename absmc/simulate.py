@@ -125,21 +125,38 @@ class _RK4:
         #: ``step(q, v, tau, t, h, d_first=None, d_time=None)`` → (q, q̇, ok): one RK4 step
         #: of h [s] from time t [s]; ``ok`` says the new state is finite and within the
         #: velocity bound. ``d_first`` is the whole d(t, q, q̇) when the caller has it,
-        #: ``d_time`` (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. On a
-        #: vector space the new q, q̇ are rows of a buffer that the next step overwrites (and
-        #: may take as its q, q̇): copy them to keep them.
-        self.step = self._vector_step() if plant.is_vector_space else self._step_manifold
-
-    def _vector_step(self):
-        """The step on a vector space: compiled stages on preallocated buffers, as a closure.
-
-        With absmc._native, one call per step (ABA and the stages in C++) unless the
-        disturbance has terms that depend on the state other than viscous friction.
-        """
-        plant, forcing, bound = self.plant, self.forcing, self.velocity_bound
+        #: ``d_time`` (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. The
+        #: new q, q̇ may be buffers that the next step overwrites (and may take as its q,
+        #: q̇): copy them to keep them.
         native_model = plant.native_model()
         if native_model is not None and (forcing is None or forcing.state is None):
-            return self._native_step(native_model)
+            self.step = self._native_step(native_model)
+        else:
+            self.step = self._vector_step() if plant.is_vector_space else self._step_manifold
+
+    def _native_step(self, native_model):
+        """The step as one call of absmc._native (:func:`absmc.native.plant_step`).
+
+        Taken unless the disturbance has terms that depend on the state other than viscous
+        friction (those are Python calls at each stage).
+        """
+        from absmc import native
+
+        q_next, v_next = np.zeros(self.plant.nq), np.zeros(self.plant.nv)
+        run = native.plant_step(native_model, q_next, v_next, self.velocity_bound)
+        k = None if self.forcing is None else self.forcing.viscous
+
+        def step(q, v, tau, t, h, d_first=None, d_time=None):
+            ok = run(q, v, tau, h, d_first, d_time, k)
+            if ok is None:  # an input of another layout: as contiguous float64 copies
+                ok = run(*(np.ascontiguousarray(x, dtype=float) for x in (q, v, tau)), h,
+                         d_first, None if d_time is None else np.ascontiguousarray(d_time), k)
+            return q_next, v_next, ok
+        return step
+
+    def _vector_step(self):
+        """The step on a vector space: compiled stages on preallocated buffers, as a closure."""
+        plant, forcing, bound = self.plant, self.forcing, self.velocity_bound
         from absmc.controllers.base import compiled_kernels
 
         kernels = compiled_kernels()
@@ -172,23 +189,6 @@ class _RK4:
                 aba(m, data, qs, vs, tau_d)
                 ok = stage(i, h, q, v, a, r, bound)
             return r[7], r[8], ok
-        return step
-
-    def _native_step(self, native_model):
-        """The step as one call of absmc._native (:func:`absmc.native.plant_step`)."""
-        from absmc import native
-
-        r = np.zeros((9, self.plant.nv))
-        run = native.plant_step(native_model, r, self.velocity_bound)
-        k = None if self.forcing is None else self.forcing.viscous
-        q_next, v_next = r[7], r[8]
-
-        def step(q, v, tau, t, h, d_first=None, d_time=None):
-            ok = run(q, v, tau, h, d_first, d_time, k)
-            if ok is None:  # an input of another layout: as contiguous float64 copies
-                ok = run(*(np.ascontiguousarray(x, dtype=float) for x in (q, v, tau)), h,
-                         d_first, None if d_time is None else np.ascontiguousarray(d_time), k)
-            return q_next, v_next, ok
         return step
 
     def _step_manifold(self, q, v, tau, t, h, d_first, d_time):

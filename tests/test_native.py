@@ -105,6 +105,8 @@ DISTURBANCES = {
     "paper": lambda nv: absmc.paper_disturbance(0, nv),
     "paper+viscous": lambda nv: absmc.paper_disturbance(0, nv) + absmc.ViscousFriction(0.5),
     "viscous+spring": lambda nv: absmc.ViscousFriction(0.5) + Spring(),
+    "light arm": lambda nv: (absmc.paper_disturbance(0, nv, scale=0.01)
+                             + absmc.ViscousFriction(0.01)),
 }
 
 
@@ -140,7 +142,7 @@ def test_both_paths_compute_the_same_run(name, robot_name):
     _assert_same(*_runs(name, robot_name, "paper", duration=1.0, substeps=2))
 
 
-@pytest.mark.parametrize("disturbance", list(DISTURBANCES))
+@pytest.mark.parametrize("disturbance", [d for d in DISTURBANCES if d != "light arm"])
 def test_both_plants_compute_the_same_run_under_every_kind_of_disturbance(disturbance):
     _assert_same(*_runs("ndo_absmc", "ur5", disturbance, duration=0.5, substeps=3))
 
@@ -161,14 +163,20 @@ def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant():
 
 
 def test_plant_refuses_buffers_of_the_wrong_size():
-    model = absmc.load_robot("ur5").native_model()
-    with pytest.raises(ValueError, match="9 x 6"):
-        native.plant_step(model, np.zeros((8, 6)), 1e3)
-    step = native.plant_step(model, np.zeros((9, 6)), 1e3)
-    assert step(np.zeros(5), np.zeros(6), np.zeros(6), 1e-3, None, None, None) is None
-    assert step(np.zeros(6), np.zeros(6), np.zeros(6), 1e-3, None, None, None) is True
-    with pytest.raises(ValueError, match="vector space"):
-        native.plant_step(absmc.load_robot("kinova").native_model(), np.zeros((9, 6)), 1e3)
+    model = absmc.load_robot("kinova").native_model()  # nq = 9, nv = 6
+    with pytest.raises(ValueError, match="9 and 6"):
+        native.plant_step(model, np.zeros(6), np.zeros(6), 1e3)
+    q, v = np.zeros(9), np.zeros(6)
+    step = native.plant_step(model, q, v, 1e3)
+    q0 = pin.neutral(absmc.load_robot("kinova").model)
+    assert step(np.zeros(6), v, v, 1e-3, None, None, None) is None
+    assert step(q0, v, v, 1e-3, None, None, None) is True
+    assert np.all(np.isfinite(q)) and np.any(v != 0)  # it fell under gravity
+
+
+@pytest.mark.parametrize("disturbance", ["none", "light arm"])
+def test_both_plants_compute_the_same_run_on_continuous_joints(disturbance):
+    _assert_same(*_runs("ndo_absmc", "kinova", disturbance, duration=0.5, substeps=2))
 
 
 @pytest.mark.parametrize("convert", [
