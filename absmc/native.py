@@ -153,7 +153,22 @@ def step(native, address: int, vector_space: bool, z1_row: int, state):
 
     ``run`` returns the kernel's status, or −1, computing nothing, when an input is not a
     C-contiguous float64 vector of the model's size.
+
+    Raises:
+        ValueError: A buffer does not have the size the kernels' layout gives it (the
+            kernel would write past it), or ``z1_row`` is not a row of the work buffer.
     """
+    from absmc.controllers import _kernels as k
+
+    n = native.nv
+    sizes = (k.W_ROWS * n, 2 * n * n, 6, k.O_ROWS * n, k.OM_MATS * n * n, k.OS_SIZE)
+    for name, buffer, size in zip(("w", "wm", "cs", "ov", "om", "os"), state, sizes,
+                                  strict=True):
+        if np.asarray(buffer).size != size:
+            raise ValueError(f"absmc.native.step: {name} has {np.asarray(buffer).size} values, "
+                             f"the kernels' layout needs {size}")
+    if not 0 <= z1_row < k.W_ROWS:
+        raise ValueError(f"absmc.native.step: z1_row = {z1_row} is not a row of w")
     return _native.Step(native, address, vector_space, z1_row, *state).run
 
 

@@ -162,6 +162,19 @@ def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant():
     _assert_same(*runs)
 
 
+def test_step_refuses_state_buffers_of_the_wrong_size():
+    robot = absmc.load_robot("ur5")
+    ctrl = absmc.NDOABSMC(robot)
+    ctrl.reset(robot.q_home)
+    _, state = ctrl._kernel_and_state()
+    w, *rest = state[3:]
+    address = ctrl._k.native_law(ctrl._k.absmc_step)
+    with pytest.raises(ValueError, match="w has 78 values"):
+        native.step(robot.native_model(), address, True, ctrl._k.Z1, (w[:-1], *rest))
+    with pytest.raises(ValueError, match="z1_row"):
+        native.step(robot.native_model(), address, True, 99, (w, *rest))
+
+
 def test_plant_refuses_buffers_of_the_wrong_size():
     model = absmc.load_robot("kinova").native_model()  # nq = 9, nv = 6
     with pytest.raises(ValueError, match="9 and 6"):
