@@ -161,7 +161,7 @@ def step(native, address: int, vector_space: bool, z1_row: int, state):
     from absmc.controllers import _kernels as k
 
     n = native.nv
-    sizes = (k.W_ROWS * n, 2 * n * n, 6, k.O_ROWS * n, k.OM_MATS * n * n, k.OS_SIZE)
+    sizes = (k.W_ROWS * n, 2 * n * n, k.CS_SIZE, k.O_ROWS * n, k.OM_MATS * n * n, k.OS_SIZE)
     for name, buffer, size in zip(("w", "wm", "cs", "ov", "om", "os"), state, sizes,
                                   strict=True):
         if np.asarray(buffer).size != size:

@@ -130,12 +130,16 @@ def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
 
 def _bindings_controller(robot, gains):
     """ndo_absmc on Pinocchio's Python bindings (the path without absmc._native)."""
+    previous = os.environ.get("ABSMC_NATIVE")
     os.environ["ABSMC_NATIVE"] = "0"
     try:
         bindings = robot.copy()
         assert bindings.native_model() is None  # decided now, for this robot copy
-    finally:
-        del os.environ["ABSMC_NATIVE"]
+    finally:  # the caller's setting back (ABSMC_NATIVE=0 benchmarks the bindings throughout)
+        if previous is None:
+            del os.environ["ABSMC_NATIVE"]
+        else:
+            os.environ["ABSMC_NATIVE"] = previous
     return absmc.make_controller("ndo_absmc", bindings, gains)
 
 

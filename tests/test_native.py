@@ -110,23 +110,19 @@ DISTURBANCES = {
 }
 
 
-def _runs(name, robot_name, disturbance, **kw):
+def _runs(monkeypatch, name, robot_name, disturbance, **kw):
     """The same run on the extension and on the bindings (ABSMC_NATIVE=0)."""
     results = []
     for flag in ("1", "0"):
-        os.environ["ABSMC_NATIVE"] = flag
-        try:
-            robot = absmc.load_robot(robot_name)
-            gains = (absmc.Gains.paper() if robot_name == "paper"
-                     else absmc.Gains.for_robot(robot))
-            reference = (absmc.paper_reference() if robot_name == "paper" else
-                         absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot))
-            ctrl = absmc.make_controller(name, robot, gains)
-            results.append(absmc.simulate(ctrl, reference,
-                                          disturbance=DISTURBANCES[disturbance](robot.nv), **kw))
-            assert (robot.native_model() is not None) == (flag == "1")
-        finally:
-            del os.environ["ABSMC_NATIVE"]
+        monkeypatch.setenv("ABSMC_NATIVE", flag)
+        robot = absmc.load_robot(robot_name)
+        gains = absmc.Gains.paper() if robot_name == "paper" else absmc.Gains.for_robot(robot)
+        reference = (absmc.paper_reference() if robot_name == "paper" else
+                     absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot))
+        ctrl = absmc.make_controller(name, robot, gains)
+        results.append(absmc.simulate(ctrl, reference,
+                                      disturbance=DISTURBANCES[disturbance](robot.nv), **kw))
+        assert (robot.native_model() is not None) == (flag == "1")
     return results
 
 
@@ -138,13 +134,14 @@ def _assert_same(compiled, bindings):
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
 @pytest.mark.parametrize("robot_name", ["paper", "ur5", "double_pendulum_continuous"])
-def test_both_paths_compute_the_same_run(name, robot_name):
-    _assert_same(*_runs(name, robot_name, "paper", duration=1.0, substeps=2))
+def test_both_paths_compute_the_same_run(name, robot_name, monkeypatch):
+    _assert_same(*_runs(monkeypatch, name, robot_name, "paper", duration=1.0, substeps=2))
 
 
 @pytest.mark.parametrize("disturbance", [d for d in DISTURBANCES if d != "light arm"])
-def test_both_plants_compute_the_same_run_under_every_kind_of_disturbance(disturbance):
-    _assert_same(*_runs("ndo_absmc", "ur5", disturbance, duration=0.5, substeps=3))
+def test_both_plants_compute_the_same_run_under_every_kind_of_disturbance(disturbance,
+                                                                          monkeypatch):
+    _assert_same(*_runs(monkeypatch, "ndo_absmc", "ur5", disturbance, duration=0.5, substeps=3))
 
 
 class StridedTorque(absmc.NDOABSMC):
@@ -188,8 +185,8 @@ def test_plant_refuses_buffers_of_the_wrong_size():
 
 
 @pytest.mark.parametrize("disturbance", ["none", "light arm"])
-def test_both_plants_compute_the_same_run_on_continuous_joints(disturbance):
-    _assert_same(*_runs("ndo_absmc", "kinova", disturbance, duration=0.5, substeps=2))
+def test_both_plants_compute_the_same_run_on_continuous_joints(disturbance, monkeypatch):
+    _assert_same(*_runs(monkeypatch, "ndo_absmc", "kinova", disturbance, duration=0.5, substeps=2))
 
 
 @pytest.mark.parametrize("convert", [

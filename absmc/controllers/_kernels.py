@@ -42,6 +42,7 @@ import numpy as np
 C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE = range(14)
 W_ROWS = 14
 CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE = range(6)
+CS_SIZE = 6
 # Controller matrices.
 M_SYM, CHOL = range(2)
 # NDO state rows, matrices and scalars.
@@ -463,7 +464,7 @@ def _views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
     return (nb.carray(q, nq), nb.carray(v, nv), nb.carray(q_d, nq), nb.carray(v_d, nv),
             nb.carray(a_d, nv), nb.farray(M, (nv, nv)), nb.farray(C, (nv, nv)),
             nb.carray(G, nv), nb.carray(w, (W_ROWS, nv)), nb.carray(wm, (2, nv, nv)),
-            nb.carray(cs, 6), nb.carray(ov, (O_ROWS, nv)), nb.carray(om, (OM_MATS, nv, nv)),
+            nb.carray(cs, CS_SIZE), nb.carray(ov, (O_ROWS, nv)), nb.carray(om, (OM_MATS, nv, nv)),
             nb.carray(os, OS_SIZE))
 
 

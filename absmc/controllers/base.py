@@ -157,7 +157,7 @@ class CompiledController(Controller):
                           (k.ETA, "eta"), (k.RHO, "rho")):
             self._w[row] = self._g[gain]
         self._wm = np.zeros((2, n, n))
-        self._cs = np.zeros(6)
+        self._cs = np.zeros(k.CS_SIZE)
         self._cs[k.CS_DT] = self.dt
         self._cs[k.CS_NQ] = robot.nq
         self._cs[k.CS_VECTOR_SPACE] = robot.is_vector_space
