@@ -1,15 +1,15 @@
 // absmc._native: Pinocchio's passes and a control step kernel in one compiled call, and the
-// simulator's RK4 step around Pinocchio's ABA (SPEC §8).
+// simulator's RK4 step around Pinocchio's ABA (docs/design.md §8).
 //
 // From Python, one control step costs three calls into Pinocchio's bindings (CRBA, Coriolis
 // matrix, gravity) and one into the numba kernel of the law; each crossing costs about as
 // much as the small linear algebra behind it. Here a Step object runs the same three
 // Pinocchio algorithms, instantiated from Pinocchio's headers, on its own model and data,
-// then calls the law's kernel (a numba cfunc, absmc/controllers/_kernels.py) through its C
+// then calls the law's kernel (a numba cfunc, absmc/compiled/kernels.py) through its C
 // address: one Python call per control period.
 //
 // The model is rebuilt here from the numbers of the Python one (joint kinds, parents,
-// placements, inertias, armature, gravity; absmc/native.py flattens it), so nothing of
+// placements, inertias, armature, gravity; absmc/compiled/bridge.py flattens it), so nothing of
 // Pinocchio's binary interface crosses between this module and the `pin` package: the
 // headers it was compiled with need not be those of the installed `pin`. The tests compare
 // M, C and G with the Python bindings' on every arm absmc loads.
@@ -33,19 +33,21 @@
 #include <exception>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace pin = pinocchio;
 
 namespace {
 
-// The law's kernel: (q, q̇, q_d, q̇_d, q̈_d, M, C, G, w, wm, cs, ov, om, os, nq, nv) -> status.
-// M and C are Pinocchio's column-major matrices; the other buffers are C-ordered.
+// The law's kernel: (q, q̇, q_d, q̇_d, q̈_d, M, C, G, state, nq, nv) -> status. M and C are
+// Pinocchio's column-major matrices; ``state`` points to the kernel's own buffers, in the
+// order its Python owner gave them (absmc/compiled/layout.py says what they hold; this module
+// does not need to know).
 using LawKernel = std::int64_t (*)(const double*, const double*, const double*, const double*,
                                    const double*, const double*, const double*, const double*,
-                                   double*, double*, double*, double*, double*, double*,
-                                   std::int64_t, std::int64_t);
+                                   double* const*, std::int64_t, std::int64_t);
 
-// Joint kinds, in the order of absmc/native.py's JOINT_KINDS.
+// Joint kinds, in the order of absmc/compiled/bridge.py's JOINT_KINDS.
 enum JointKind {
   RX, RY, RZ, REVOLUTE_UNALIGNED, RUBX, RUBY, RUBZ, REVOLUTE_UNBOUNDED_UNALIGNED,
   PX, PY, PZ, PRISMATIC_UNALIGNED, N_KINDS
@@ -252,42 +254,53 @@ PyGetSetDef model_getset[] = {
 PyTypeObject ModelType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
 // ------------------------------------------------------------------------------ Step
-// The buffers the law's kernel owns, after the five inputs and M, C, G.
-constexpr int N_STATE = 6;  // w, wm, cs, ov, om, os
-
 struct StepObject {
   PyObject_HEAD
-  ModelObject* owner;     // keeps the model alive
-  pin::Data* data;        // this step's own workspace
+  ModelObject* owner;       // keeps the model alive
+  pin::Data* data;          // this step's own workspace
   LawKernel law;
-  bool vector_space;      // z1 = q − q_d; else z1 = q ⊖ q_d (pin::difference) here
-  double* z1;             // the work buffer's z1 row
-  PyObject* state[N_STATE];
-  Py_buffer views[N_STATE];
+  bool vector_space;        // z1 = q − q_d; else z1 = q ⊖ q_d (pin::difference) here
+  Py_buffer z1;             // where q ⊖ q_d goes (nv values)
+  bool has_z1;
+  std::vector<Py_buffer>* views;  // the kernel's state buffers, held for its lifetime
+  std::vector<double*>* state;    // their addresses, as the kernel takes them
 };
 
 void step_dealloc(StepObject* self) {
-  for (int k = 0; k < N_STATE; ++k) {
-    if (self->state[k] != nullptr) {
-      PyBuffer_Release(&self->views[k]);
-      Py_DECREF(self->state[k]);
-    }
+  if (self->views != nullptr) {
+    for (Py_buffer& view : *self->views) PyBuffer_Release(&view);
   }
+  if (self->has_z1) PyBuffer_Release(&self->z1);
+  delete self->views;
+  delete self->state;
   delete self->data;
   Py_XDECREF(self->owner);
   Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
 }
 
-// Step(model, law_address, vector_space, z1_row, w, wm, cs, ov, om, os)
+// Take a writable, C-contiguous float64 buffer of ``obj`` into ``view``; false with a Python
+// error set otherwise (``view`` then holds nothing).
+bool take_writable(PyObject* obj, Py_buffer* view, const char* what) {
+  if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
+    return false;
+  if (view->itemsize != 8 || view->format == nullptr || std::string(view->format).back() != 'd') {
+    PyBuffer_Release(view);
+    PyErr_Format(PyExc_ValueError, "absmc._native.Step: %s must hold float64 values", what);
+    return false;
+  }
+  return true;
+}
+
+// Step(model, law_address, vector_space, z1, state): ``z1`` a writable float64 buffer of nv
+// values (the kernel's z1, written here when q is not in a vector space); ``state`` a tuple of
+// writable float64 buffers handed to the kernel, in order. Their sizes are the Python owner's
+// to check (absmc.compiled.layout.ControllerState.check_sizes).
 int step_init(StepObject* self, PyObject* args, PyObject*) {
-  PyObject* model_o;
+  PyObject *model_o, *z1_o, *state_o;
   unsigned long long address;
   int vector_space;
-  Py_ssize_t z1_row;
-  PyObject* state[N_STATE];
-  if (!PyArg_ParseTuple(args, "O!Kpn" "OOOOOO", &ModelType, &model_o, &address, &vector_space,
-                        &z1_row, &state[0], &state[1], &state[2], &state[3], &state[4],
-                        &state[5]))
+  if (!PyArg_ParseTuple(args, "O!KpOO!", &ModelType, &model_o, &address, &vector_space, &z1_o,
+                        &PyTuple_Type, &state_o))
     return -1;
   auto* owner = reinterpret_cast<ModelObject*>(model_o);
   if (!ready(owner)) return -1;
@@ -295,32 +308,32 @@ int step_init(StepObject* self, PyObject* args, PyObject*) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.Step: the law's address is 0");
     return -1;
   }
-  if (self->state[0] != nullptr) {
+  if (self->owner != nullptr || self->views != nullptr || self->has_z1) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.Step is initialised once");
     return -1;
   }
-  for (int k = 0; k < N_STATE; ++k) {
-    if (PyObject_GetBuffer(state[k], &self->views[k],
-                           PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
-      return -1;  // step_dealloc releases the views taken so far
-    Py_INCREF(state[k]);
-    self->state[k] = state[k];
-    if (self->views[k].itemsize != 8) {
-      PyErr_SetString(PyExc_ValueError, "absmc._native.Step: state buffers must be float64");
-      return -1;
-    }
-  }
   const Py_ssize_t nv = owner->model->nv;
-  if (self->views[0].len < (z1_row + 1) * nv * 8) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.Step: the work buffer has no z1 row");
-    return -1;
+  if (!take_writable(z1_o, &self->z1, "z1")) return -1;
+  self->has_z1 = true;
+  if (self->z1.len != nv * 8) {
+    PyErr_Format(PyExc_ValueError, "absmc._native.Step: z1 must hold %zd values", nv);
+    return -1;  // step_dealloc releases what was taken
+  }
+  const Py_ssize_t n_state = PyTuple_GET_SIZE(state_o);
+  self->views = new std::vector<Py_buffer>();
+  self->views->reserve(n_state);
+  self->state = new std::vector<double*>();
+  for (Py_ssize_t k = 0; k < n_state; ++k) {
+    Py_buffer view;
+    if (!take_writable(PyTuple_GET_ITEM(state_o, k), &view, "every state buffer")) return -1;
+    self->views->push_back(view);
+    self->state->push_back(static_cast<double*>(view.buf));
   }
   Py_INCREF(model_o);
   self->owner = owner;
   self->data = new pin::Data(*owner->model);
   self->law = reinterpret_cast<LawKernel>(static_cast<std::uintptr_t>(address));
   self->vector_space = vector_space != 0;
-  self->z1 = static_cast<double*>(self->views[0].buf) + z1_row * nv;
   return 0;
 }
 
@@ -345,17 +358,15 @@ PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
   const Eigen::Map<const Eigen::VectorXd> qm(q.doubles(), nq), vm(v.doubles(), nv);
   if (!self->vector_space) {
     const Eigen::Map<const Eigen::VectorXd> q_dm(q_d.doubles(), nq);
-    Eigen::Map<Eigen::VectorXd> z1(self->z1, nv);
+    Eigen::Map<Eigen::VectorXd> z1(static_cast<double*>(self->z1.buf), nv);
     pin::difference(m, q_dm, qm, z1);
   }
   pin::crba(m, d, qm);
   pin::computeCoriolisMatrix(m, d, qm, vm);
   pin::computeGeneralizedGravity(m, d, qm);
-  double* s[N_STATE];
-  for (int k = 0; k < N_STATE; ++k) s[k] = static_cast<double*>(self->views[k].buf);
   const std::int64_t status = self->law(q.doubles(), v.doubles(), q_d.doubles(), v_d.doubles(),
-                                        a_d.doubles(), d.M.data(), d.C.data(), d.g.data(), s[0],
-                                        s[1], s[2], s[3], s[4], s[5], nq, nv);
+                                        a_d.doubles(), d.M.data(), d.C.data(), d.g.data(),
+                                        self->state->data(), nq, nv);
   return PyLong_FromLongLong(status);
 }
 
@@ -368,9 +379,9 @@ PyMethodDef step_methods[] = {
 PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
 // ------------------------------------------------------------------------------ Plant
-// The simulator's RK4 step (absmc/simulate.py): Pinocchio's ABA at the four stages and the
-// stages' arithmetic term for term in the order of _RK4._step_manifold, with q ⊕ dq =
-// pin::integrate (on a vector space exactly q + dq, so also _kernels.rk4_stage's numbers).
+// The simulator's RK4 step (absmc/plants/pinocchio.py): Pinocchio's ABA at the four stages and the
+// stages' arithmetic term for term in the order of the plant's manifold step, with q ⊕ dq =
+// pin::integrate (on a vector space exactly q + dq, so also kernels.rk4_stage's numbers).
 struct PlantObject {
   PyObject_HEAD
   ModelObject* owner;
@@ -474,7 +485,7 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
       tau_d = tau;
     } else if (stage == 0 && has_first) {
       for (Py_ssize_t i = 0; i < n; ++i) tau_d[i] = tau[i] + first_b.doubles()[i];
-    } else {  // as _kernels.add_forcing: τ + d_t − k ∘ q̇
+    } else {  // as kernels.add_forcing: τ + d_t − k ∘ q̇
       const double* dt = has_time ? time_b.doubles() + time_row[stage] * n : nullptr;
       for (Py_ssize_t i = 0; i < n; ++i)
         tau_d[i] = tau[i] + (dt != nullptr ? dt[i] : 0.0) - k_b.doubles()[i] * vs[i];
@@ -539,7 +550,7 @@ bool ready_type(PyTypeObject& type, const char* name, const char* doc,
 
 PyMODINIT_FUNC PyInit__native(void) {
   if (!ready_type(ModelType, "absmc._native.Model",
-                  "A Pinocchio model rebuilt from absmc.native.flatten's arrays.", model_init,
+                  "A Pinocchio model rebuilt from absmc.compiled.bridge.flatten's arrays.", model_init,
                   model_dealloc, model_methods, model_getset) ||
       !ready_type(StepType, "absmc._native.Step",
                   "One control period: Pinocchio's passes and the law's kernel.", step_init,

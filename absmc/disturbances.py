@@ -1,4 +1,4 @@
-"""Disturbances d(t, q, q̇) acting on the plant: M q̈ + C q̇ + G = τ + d (SPEC §1, §5).
+"""Disturbances d(t, q, q̇) acting on the plant: M q̈ + C q̇ + G = τ + d (docs/design.md §1, §5).
 
 Each is a small object called as ``d(t, q, v)`` that returns an (nv,) array in [N·m];
 ``+`` composes them.
@@ -34,7 +34,7 @@ class Disturbance(ABC):
         """D at each of ``times`` [s] (N,) as an (N, nv) array, for a time-only disturbance.
 
         One call per time here; the time-only disturbances of this module vectorise it.
-        The simulator samples ahead this way (SPEC §8).
+        The simulator samples ahead this way (docs/design.md §8).
         """
         if not self.time_only:
             raise ConfigurationError(f"{type(self).__name__} depends on the state: call it")
@@ -149,7 +149,7 @@ class StepDisturbance(Disturbance):
 
 
 class SmoothRandomDisturbance(Disturbance):
-    """A seeded smooth random signal (SPEC §5).
+    """A seeded smooth random signal (docs/design.md §5).
 
     On each joint, the sum of n sinusoids with amplitudes uniform in [a_lo, a_hi]
     [N·m], frequencies uniform in [ω_lo, ω_hi] [rad/s] and phases uniform in [0, 2π).
@@ -188,7 +188,7 @@ class SmoothRandomDisturbance(Disturbance):
 
 
 def paper_disturbance(seed: int = 0, nv: int = 2, scale=1.0) -> Disturbance:
-    """SPEC §5: d = −1.5 q̇ + 2 sin(t) + w(t) on each joint, w seeded smooth random.
+    """docs/design.md §5: d = −1.5 q̇ + 2 sin(t) + w(t) on each joint, w seeded smooth random.
 
     Args:
         seed: Seed of w.

@@ -41,7 +41,7 @@ class NonFiniteError(AbsmcError, ValueError):
 
 
 class GainsError(AbsmcError, ValueError):
-    """Controller or observer gains break a condition of the design (SPEC §2, §3)."""
+    """Controller or observer gains break a condition of the design (docs/design.md §2, §3)."""
 
 
 class ConfigurationError(AbsmcError, ValueError):

@@ -5,7 +5,7 @@ The terms that depend on t alone (:attr:`Disturbance.time_only`: sinusoids, the 
 random signal, constants, steps) are sampled here for a block of periods at once,
 vectorised, at exactly the stage times the integrator uses. Viscous friction (d = −k q̇)
 is added in a compiled loop; only other terms that depend on the state are called at each
-stage (SPEC §8).
+stage (docs/design.md §9).
 """
 
 from __future__ import annotations
@@ -23,18 +23,20 @@ class Forcing:
     """d(t, q, q̇) at the samples and the RK4 stage times of a run.
 
     The stage times of period k, substep i are t_i, t_i + h_s/2 and t_i + h_s with
-    t_i = t_k + i h_s (h_s = h / substeps), as :class:`absmc.simulate._RK4` uses them.
+    t_i = t_k + i h_s (h_s = h / substeps) and t_k = k h, as
+    :class:`absmc.plants.PinocchioPlant` uses them.
 
     Args:
         disturbance: The plant's disturbance.
-        times: The sample times t_k (N+1,) in [s].
         h: Control period in [s].
         substeps: RK4 steps per control period.
         joint_names: Names of the velocity coordinates (nv,), for errors.
+        periods: The run's length in periods, when known: nothing past sample ``periods``
+            is sampled ahead.
     """
 
-    def __init__(self, disturbance: Disturbance, times: np.ndarray, h: float, substeps: int,
-                 joint_names: tuple[str, ...]):
+    def __init__(self, disturbance: Disturbance, h: float, substeps: int,
+                 joint_names: tuple[str, ...], periods: int | None = None):
         terms = (disturbance.terms if isinstance(disturbance, SumOfDisturbances)
                  else (disturbance,))
         nv = len(joint_names)
@@ -47,12 +49,12 @@ class Forcing:
         #: The other terms that depend on the state, or ``None``.
         self.state = (None if not state else state[0] if len(state) == 1
                       else SumOfDisturbances(*state))
-        from absmc.controllers.base import compiled_kernels
+        from absmc.compiled import kernels
 
-        kernels = compiled_kernels()
         self._add = kernels.entry_point(kernels.add_forcing)
         self._zero = np.zeros(nv)
-        self.times = times
+        self.h = h
+        self.end = None if periods is None else int(periods) + 1
         self.hs = h / int(substeps)
         self.substeps = int(substeps)
         self.joint_names = joint_names
@@ -90,7 +92,8 @@ class Forcing:
 
     def _sample_block(self, k: int) -> None:
         nv = len(self.joint_names)
-        t_k = self.times[k:k + BLOCK]
+        end = k + BLOCK if self.end is None else min(k + BLOCK, self.end)
+        t_k = self.h * np.arange(k, end)
         hs = self.hs
         t_i = t_k[:, None] + (np.arange(self.substeps) * hs)[None, :]
         stage_times = np.stack([t_i, t_i + 0.5 * hs, t_i + hs], axis=2).ravel()

@@ -1,7 +1,7 @@
-"""Controller and observer gains: a frozen, validated value (SPEC §2, §3).
+"""Controller and observer gains: a frozen, validated value (docs/design.md §2, §3).
 
 Each gain is a positive scalar or a per-joint vector of positive values. The design
-condition Q ≻ 0 of SPEC §2,
+condition Q ≻ 0 of docs/design.md §2,
 
 .. math::
 
@@ -76,7 +76,7 @@ class Gains:
             object.__setattr__(self, f.name, float(arr) if arr.ndim == 0 else tuple(arr.tolist()))
         if isinstance(self.eps, tuple):
             raise GainsError("gain eps must be one number: the NDO's convergence proof needs "
-                             "L = ε X M⁻¹ with a scalar ε (SPEC §3)")
+                             "L = ε X M⁻¹ with a scalar ε (docs/design.md §3)")
         sizes = {len(v) for v in self._values() if isinstance(v, tuple)}
         if len(sizes) > 1:
             raise GainsError(f"per-joint gains have different lengths {sorted(sizes)}")
@@ -85,7 +85,7 @@ class Gains:
         if np.any(qdet <= 0.25):
             i = int(np.flatnonzero(np.atleast_1d(qdet <= 0.25))[0])
             raise GainsError(
-                "gains break Q ≻ 0 (SPEC §2): need γ (c1 + k1) > 1/4, got "
+                "gains break Q ≻ 0 (docs/design.md §2): need γ (c1 + k1) > 1/4, got "
                 f"{float(np.atleast_1d(qdet)[i]):.4g} (joint index {i})"
             )
 
@@ -122,7 +122,7 @@ class Gains:
 
     @classmethod
     def for_robot(cls, robot, q=None, **overrides) -> Gains:
-        """Default gains for any arm, by the rule of SPEC §7 (README: "Default gains").
+        """Default gains for any arm, by the rule of docs/design.md §7 (README: "Default gains").
 
         The control law multiplies its acceleration command by M, so c1, k1, γ, δ and ρ
         set closed-loop rates independent of inertia and keep their paper values. The two
@@ -134,7 +134,7 @@ class Gains:
           (ω_η M_ii)² alone would let the off-diagonal inertia of a light wrist make one
           mode hundreds of times faster, which the 1 kHz update cannot follow;
         - ε = 2 ω_o λmax(M) with ω_o = 10 rad/s, so the NDO's guaranteed rate
-          ε/(2 λmax M) is about 10 rad/s (SPEC §3).
+          ε/(2 λmax M) is about 10 rad/s (docs/design.md §3).
 
         Args:
             robot: The controller's model.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from absmc import native
+from absmc.controllers import NDOABSMC
 from absmc.gains import Gains
 from absmc.joints import mimic_joints
 from absmc.robot import Robot
@@ -57,11 +57,19 @@ def robot_info(robot: Robot) -> str:
             f"{f} follows {lead} (×{mult:g} + {off:g})" for f, (lead, mult, off) in mimics.items()))
     lines.append("")
     lines.append(f"home configuration: {np.round(robot.q_home, 4).tolist()}")
-    lines.append(f"control step: {native.describe(robot)}")
     gains = Gains.for_robot(robot)
-    lines.append("default gains (Gains.for_robot, SPEC §7 rule): "
+    path = NDOABSMC(robot, gains).path
+    lines.append(f"control step: {path.name}: {_PATHS[path.name]}"
+                 + (f" ({path.reason})" if path.reason else ""))
+    lines.append("default gains (Gains.for_robot, docs/design.md §7 rule): "
                  + ", ".join(f"{k}={_gain(v)}" for k, v in gains.to_dict().items()))
     return "\n".join(lines)
+
+
+#: What runs a control step on each path (docs/design.md §8.1).
+_PATHS = {"native": "absmc._native runs Pinocchio's passes and the compiled law in one call",
+          "bindings": "Pinocchio's Python bindings, then the compiled law",
+          "python": "the law in Python"}
 
 
 def _gain(v) -> str:

@@ -1,4 +1,4 @@
-"""Which joints absmc controls, and locking the others (SPEC §7).
+"""Which joints absmc controls, and locking the others (docs/design.md §7).
 
 By default every actuated joint is controlled except gripper fingers and mimic joints,
 which are locked at a set position: Pinocchio's ``buildReducedModel`` removes them from

@@ -1,4 +1,4 @@
-"""Tracking and torque metrics, exactly as SPEC §6 defines them (per joint).
+"""Tracking and torque metrics, exactly as docs/design.md §6 defines them (per joint).
 
 - settling time: the earliest t after which |z1| stays within 2 % of the reference
   amplitude until the end (velocity settling likewise for |ż1| with 2 % of the reference
@@ -21,9 +21,9 @@ import numpy as np
 from absmc.errors import ConfigurationError
 from absmc.simulate import SimulationResult
 
-#: Settling band as a fraction of the reference amplitude (SPEC §6).
+#: Settling band as a fraction of the reference amplitude (docs/design.md §6).
 SETTLING_FRACTION = 0.02
-#: Width of the centred moving average for chattering in [s] (SPEC §6).
+#: Width of the centred moving average for chattering in [s] (docs/design.md §6).
 SMOOTHING_WINDOW_S = 0.05
 
 
@@ -145,7 +145,7 @@ def reference_amplitudes(result: SimulationResult) -> tuple[np.ndarray, np.ndarr
 
 def compute_metrics(result: SimulationResult, position_amplitude=None,
                     velocity_amplitude=None) -> Metrics:
-    """All SPEC §6 metrics of one run.
+    """All docs/design.md §6 metrics of one run.
 
     Args:
         result: The run.

@@ -1,8 +1,8 @@
-"""The paper's simulation study (paper §4, SPEC §5): three controllers on the 2-link arm.
+"""The paper's simulation study (paper §4, docs/design.md §5): three controllers on the 2-link arm.
 
 :func:`run_paper` runs the comparison; :func:`write_paper_outputs` writes metrics.json,
 comparison.md, the figures and run.npz. A fourth run, :data:`GMO_CONTROLLER` (NDO + ABSMC
-with the NDO replaced by the generalised momentum observer, SPEC §3), can be added
+with the NDO replaced by the generalised momentum observer, docs/design.md §3), can be added
 (``absmc paper --momentum-observer``); the paper has no numbers for it.
 """
 
@@ -33,7 +33,7 @@ PAPER_CONTROLLERS = ("smc", "absmc", "ndo_absmc")
 #: the NDO (not in the paper; no entry in :data:`PAPER_REPORTED`).
 GMO_CONTROLLER = "ndo_absmc_gmo"
 
-#: What the paper reports (its §4 text; SPEC §5), per joint.
+#: What the paper reports (its §4 text; docs/design.md §5), per joint.
 PAPER_REPORTED = {
     "smc": {"settling_time_s": [4.8, 4.9], "velocity_settling_time_s": [3.9, 4.0],
             "chatter_amplitude_Nm": [0.15, 0.14]},
@@ -50,7 +50,7 @@ METHOD_NAMES = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
 
 @dataclass(frozen=True)
 class PaperScenario:
-    """The paper's scenario (SPEC §5); every field can be changed for a variant.
+    """The paper's scenario (docs/design.md §5); every field can be changed for a variant.
 
     Attributes:
         duration: Run length [s].
@@ -82,14 +82,14 @@ class PaperScenario:
             "duration_s": self.duration,
             "control_period_s": self.dt,
             "plant_integration": f"RK4 with Pinocchio ABA, {self.substeps} substeps per period",
-            "observer": "discrete NDO, momentum form K = (I + hL)^-1 hL (SPEC §3)",
+            "observer": "discrete NDO, momentum form K = (I + hL)^-1 hL (docs/design.md §3)",
         }
 
 
 def momentum_observer_gain(robot: Robot, eps: float, dt: float, samples: int = 400) -> float:
     """K_O [1/s] of the momentum-observer run: the rate of the NDO's slowest mode.
 
-    The discrete NDO (SPEC §3) maps its error by (I + hL)⁻¹ per period, L = ε X M⁻¹(q):
+    The discrete NDO (docs/design.md §3) maps its error by (I + hL)⁻¹ per period, L = ε X M⁻¹(q):
     a mode with eigenvalue λ of L shrinks by 1/|1 + hλ| per period, i.e. at the rate
     ln|1 + hλ|/h ≈ λ. The momentum observer shrinks every joint's error by e^{−h K_O}
     per period. K_O is set to the slowest NDO rate over the paper's reference (``samples``
@@ -189,7 +189,7 @@ def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResul
         if name == GMO_CONTROLLER:
             k_o = scenario_momentum_gain(scenario)
             entry["observer"] = {
-                "type": "generalised momentum observer, exact discrete form (SPEC §3); "
+                "type": "generalised momentum observer, exact discrete form (docs/design.md §3); "
                         "replaces the NDO, so gains.eps is not used by this run",
                 "K_O_per_s": [k_o] * len(m.settling_time_s),
                 "K_O_rule": "rate of the NDO's slowest mode along the reference: min over "
@@ -307,7 +307,7 @@ def _momentum_observer_note(scenario: PaperScenario, metrics: dict[str, Metrics]
     m = metrics[name]
     text = (
         f"- **{label}** (not in the paper, so its paper columns show —): NDO + ABSMC with the "
-        "NDO replaced by the generalised momentum observer (SPEC §3), K_O = "
+        "NDO replaced by the generalised momentum observer (docs/design.md §3), K_O = "
         f"{scenario_momentum_gain(scenario):.3g} 1/s on both joints, the per-period rate of "
         f"the NDO's slowest mode along the reference at ε = {scenario.gains.eps:g}; position "
         f"settling {_settle_cell(m, False)} s, velocity settling {_settle_cell(m, True)} s, "
@@ -346,7 +346,7 @@ def comparison_markdown(scenario: PaperScenario, metrics: dict[str, Metrics],
         "",
         "Settling: earliest time after which |z1| (|ż1|) stays within 2 % of the reference "
         "amplitude (0.004 rad; 0.0044 rad/s); chattering: (max r − min r)/2 of τ minus its "
-        "centred 50 ms moving average over the second half of the run (SPEC §6).",
+        "centred 50 ms moving average over the second half of the run (docs/design.md §6).",
         "",
         "## Differences, one by one",
         "",
@@ -376,7 +376,7 @@ def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
                         metrics: dict[str, Metrics] | None = None) -> dict[str, Path]:
     """Write metrics.json, comparison.md, the figures and run.npz into ``out_dir``.
 
-    ``metrics`` are the runs' SPEC §6 metrics when the caller has them already.
+    ``metrics`` are the runs' docs/design.md §6 metrics when the caller has them already.
 
     An earlier absmc run's files there are deleted first, so the folder never mixes two
     runs; metrics.json is written last, so its presence means the run's outputs are

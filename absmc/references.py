@@ -118,5 +118,5 @@ class FunctionReference(Reference):
 
 
 def paper_reference() -> SinusoidReference:
-    """q_d1 = q_d2 = 0.2 sin(0.35 π t) [rad] (paper §4, SPEC §5)."""
+    """q_d1 = q_d2 = 0.2 sin(0.35 π t) [rad] (paper §4, docs/design.md §5)."""
     return SinusoidReference(amplitude=[0.2, 0.2], omega=0.35 * np.pi)

@@ -2,7 +2,8 @@
 
 :class:`Robot` owns the model: it answers M(q), C(q, q̇), G(q), M⁻¹(q) and forward
 dynamics through Pinocchio's bindings, and hands the compiled paths (the controllers' step,
-the simulator's RK4) its data views or its copy in absmc._native (:meth:`native_model`).
+the plant's RK4) its model or its copy in absmc._native (:meth:`native_model`); each of them
+works on its own Pinocchio data.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ PAPER_GRAVITY = 9.8
 
 @dataclass(frozen=True)
 class DynamicsTerms:
-    """The dynamics at one state (SPEC §1), as one controller step needs them.
+    """The dynamics at one state (docs/design.md §1), as one controller step needs them.
 
     Attributes:
         M: Joint-space inertia M(q), symmetric, shape (nv, nv) in [kg·m²].
@@ -56,7 +57,7 @@ class DynamicsTerms:
 
 
 class Robot:
-    """A Pinocchio model and data with the dynamics terms of SPEC §1.
+    """A Pinocchio model and data with the dynamics terms of docs/design.md §1.
 
     Args:
         model: A Pinocchio model. It is copied; the robot owns its copy.
@@ -128,7 +129,7 @@ class Robot:
             name: Robot name; the URDF's by default.
             gravity: Magnitude of gravity along −z in [m/s²]; Pinocchio's 9.81 by default.
             joints: Joints to control: ``"default"`` (all but gripper fingers and mimic
-                joints, SPEC §7), ``"all"`` (all but mimic joints) or a list of names; the
+                joints, docs/design.md §7), ``"all"`` (all but mimic joints) or a list of names; the
                 others are locked at ``q_home``.
             q_home: Home configuration of the full model (locked joints keep their value
                 from it); neutral by default.
@@ -194,7 +195,7 @@ class Robot:
 
     @classmethod
     def paper(cls) -> Robot:
-        """The paper's 2-link arm (SPEC §5) with g = 9.8 m/s²."""
+        """The paper's 2-link arm (docs/design.md §5) with g = 9.8 m/s²."""
         return cls.from_urdf(ROBOTS_DIR / "two_link_paper.urdf", name="paper",
                              gravity=PAPER_GRAVITY)
 
@@ -355,7 +356,7 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, joints={list(self.joint_names)})"
 
-    # ------------------------------------------------------------------ fast path (SPEC §8)
+    # ------------------------------------------------------------------ fast path (design.md §8)
     #: Joint types whose ``pin.integrate`` is q + dv and ``pin.difference`` is q1 − q0,
     #: bit for bit (one coordinate per degree of freedom, no wrap-around).
     VECTOR_SPACE_JOINTS = frozenset({
@@ -375,39 +376,38 @@ class Robot:
                    for i in range(1, self.model.njoints))
 
     def update_dynamics(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Fill M (CRBA), C (Coriolis matrix) and G in the robot's data at (q, q̇).
-
-        Three Pinocchio passes and no copies, the ones the controllers' step makes without
-        absmc._native (SPEC §8). Read the results through :meth:`dynamics_views`. No input
-        checks: q, q̇ must already be float vectors of sizes nq, nv (Pinocchio raises
-        TypeError/ValueError otherwise).
-        """
+        """Deprecated: fill M, C and G in the robot's data (the controllers own theirs now)."""
+        _deprecated("Robot.update_dynamics", "Robot.dynamics(q, v)")
         pin.crba(self.model, self.data, q)
         pin.computeCoriolisMatrix(self.model, self.data, q, v)
         pin.computeGeneralizedGravity(self.model, self.data, q)
 
     def dynamics_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Views (M, C, G) into the data :meth:`update_dynamics` fills, overwritten each call.
-
-        M is Pinocchio's CRBA output: only its upper triangle defines M (SPEC §1).
-        """
+        """Deprecated: views (M, C, G) into the robot's data."""
+        _deprecated("Robot.dynamics_views", "Robot.dynamics(q, v)")
         return self.data.M, self.data.C, self.data.g
 
     def native_model(self):
-        """The compiled extension's copy of the model (:mod:`absmc.native`), or ``None``.
+        """The compiled extension's copy of the model (:mod:`absmc.compiled.bridge`), or ``None``.
 
         Built, and checked against Pinocchio's bindings, on the first call, from the model
         as it is then; ``None`` without the extension or for a joint kind it lacks.
         """
         if not self._native:
-            from absmc import native
+            from absmc.compiled import bridge
 
-            self._native = (native.native_model(self.model, self.name),)
+            self._native = (bridge.native_model(self.model, self.name),)
         return self._native[0]
 
     def acceleration_view(self) -> np.ndarray:
-        """View of q̈ (nv,) in the data ``pin.aba`` fills (the simulator's RK4 stages)."""
+        """Deprecated: view of q̈ in the data ``pin.aba`` fills (plants own their data now)."""
+        _deprecated("Robot.acceleration_view", "Robot.forward_dynamics(q, v, tau)")
         return self.data.ddq
+
+
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(f"{old} is deprecated and will be removed; use {new}", DeprecationWarning,
+                  stacklevel=3)
 
 
 def _urdf_model(path, package_dirs, gravity):

@@ -1,4 +1,4 @@
-"""Tracking on any URDF arm (SPEC §7): ``absmc track ROBOT``.
+"""Tracking on any URDF arm (docs/design.md §7): ``absmc track ROBOT``.
 
 Per-joint sinusoids about a home pose inside the position limits (amplitude 0.2 rad,
 prismatic joints 10 % of their range, ω = 0.35π rad/s as in the paper) from an initial
@@ -217,7 +217,7 @@ def run_track(robot: Robot, scenario: TrackScenario,
 
 def track_metrics(setup: TrackSetup, results: dict[str, SimulationResult]
                   ) -> dict[str, Metrics]:
-    """SPEC §6 metrics of each run, with the reference's own amplitudes."""
+    """docs/design.md §6 metrics of each run, with the reference's own amplitudes."""
     vel = setup.amplitude * OMEGA
     return {n: compute_metrics(r, setup.amplitude, vel) for n, r in results.items()}
 

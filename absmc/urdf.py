@@ -234,7 +234,7 @@ def pinocchio_ready_xml(path: str | Path) -> str | None:
     """The URDF text with what Pinocchio's parser refuses but the URDF spec allows filled in.
 
     urdfdom rejects a ``<limit>`` without ``effort`` or ``velocity``; absmc reads a
-    missing effort limit as "no limit" (SPEC §7), so such attributes are set to 0, which
+    missing effort limit as "no limit" (docs/design.md §7), so such attributes are set to 0, which
     :class:`~absmc.robot.Robot` treats as no limit.
 
     Returns:

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- The 2-link arm of Yang, Li & Tan (SPIE 12506, 2022), section 4; absmc SPEC §5.
+<!-- The 2-link arm of Yang, Li & Tan (SPIE 12506, 2022), section 4; absmc docs/design.md §5.
      m1 = m2 = 1 kg, l1 = l2 = 1 m, each mass concentrated at its link's tip (a point mass:
      zero rotational inertia), joint angles from the horizontal. Both joints turn about -y,
      so a positive angle lifts the link from the +x axis toward +z (gravity is -z).

@@ -1,4 +1,4 @@
-"""Benchmark one control step, one closed-loop step and a 10 s run (issue 5, SPEC §8).
+"""Benchmark one control step, one closed-loop step and a 10 s run (docs/design.md §8).
 
 For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
 
@@ -36,9 +36,9 @@ import numpy as np
 import pinocchio as pin
 
 import absmc
-from absmc.forcing import Forcing
+from absmc.compiled import bridge, kernels
 from absmc.paper import PaperScenario
-from absmc.simulate import _RK4
+from absmc.plants import PinocchioPlant
 from absmc.track import TrackScenario
 
 ROBOTS = ("paper", "ur5", "xarm7")
@@ -77,7 +77,7 @@ def _case(name: str):
         center = robot.q_home
         reference = absmc.SinusoidReference(np.full(robot.nv, 0.2), 0.35 * np.pi,
                                             center=center)
-        gains = absmc.Gains.for_robot(robot)  # SPEC §7's default rule
+        gains = absmc.Gains.for_robot(robot)  # docs/design.md §7's default rule
     rng = np.random.default_rng(0)
     q_d, v_d, a_d = reference(0.3)
     q = q_d + rng.uniform(-0.05, 0.05, robot.nq)
@@ -99,7 +99,7 @@ def _plain_step(name, robot, gains, sample):
     return lambda: ctrl(*sample)
 
 
-def _nothing(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
+def _nothing(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
     return 0
 
 
@@ -111,17 +111,15 @@ def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
     """
     import numba as nb
 
-    from absmc import native
-
     ctrl = absmc.make_controller("ndo_absmc", robot, gains)
     ctrl.reset(sample[0], sample[1])
-    kernel, state = ctrl._kernel_and_state()
-    model, k = robot.native_model(), ctrl._k
+    model = robot.native_model()
     if model is None:
         return {}
-    full = native.step(model, k.native_law(kernel), robot.is_vector_space, k.Z1, state[3:])
-    noop = nb.cfunc(k._NATIVE_SIG)(_nothing)
-    passes = native.step(model, noop.address, robot.is_vector_space, k.Z1, state[3:])
+    full = bridge.step(model, kernels.native_law(kernels.absmc_step), robot.is_vector_space,
+                       ctrl.state)
+    noop = nb.cfunc(kernels._NATIVE_SIG)(_nothing)
+    passes = bridge.step(model, noop.address, robot.is_vector_space, ctrl.state)
     _, run = paired(reference_calls, lambda: full(*sample), rounds)
     _, call = paired(reference_calls, lambda: passes(*sample), rounds)
     return {"compiled_run_over_a": run, "compiled_passes_and_call_over_a": call,
@@ -178,24 +176,20 @@ def bench_robot(name: str, rounds: int) -> dict:
     scale = 1.0 if name == "paper" else np.diag(robot.mass_matrix(robot.q_home)) / 3.0
     substeps = PaperScenario().substeps if name == "paper" else TrackScenario().substeps
     settings["paper pattern"] = (absmc.paper_disturbance(0, robot.nv, scale=scale), substeps)
+    q_d, v_d, a_d = sample[2:]
     for label, (disturbance, substeps) in settings.items():
         ctrl = absmc.make_controller("ndo_absmc", robot, gains)
         ctrl.reset(q, v)
-        forcing = (None if disturbance is None else
-                   Forcing(disturbance, 1e-3 * np.arange(10001), 1e-3, substeps,
-                           robot.dof_joint_names))
-        rk4 = _RK4(robot.copy(), forcing, 1e3)
-        hs = 1e-3 / substeps
+        plant = PinocchioPlant(robot.copy(), 1e-3, disturbance=disturbance, substeps=substeps)
+        plant.reset(q, v)
 
-        def period(c=ctrl, rk4=rk4, hs=hs, substeps=substeps, forcing=forcing):
-            # what absmc.simulate does in one period at sample k = 300 (t = 0.3 s)
-            tau = c(*sample)
-            d = d_time = None
-            if forcing is not None:
-                d, d_time = forcing.at_sample(300, 0.3, q, v), forcing.period(300)
-            for i in range(substeps):
-                rk4.step(q, v, tau, 0.3 + i * hs, hs, d if i == 0 else None,
-                         None if d_time is None else d_time[i])
+        def period(c=ctrl, plant=plant, disturbed=disturbance is not None):
+            # what absmc.simulate does in one period: τ from the plant's state, then the
+            # plant's RK4 substeps (the reference sample held, so the loop stays near it)
+            tau = c(plant.q, plant.v, q_d, v_d, a_d)
+            if disturbed:
+                plant.disturbance  # noqa: B018 (evaluated once per sample, as simulate does)
+            plant.advance(tau)
 
         plant_aba = 4 * substeps * out["aba_us"]
         key = label.replace(" ", "_")

@@ -24,7 +24,7 @@ def dynamics(robot, q, v):
 
 
 class NDO:
-    """SPEC §3, the momentum form, K = I − M (M + hεX)⁻¹."""
+    """docs/design.md §3, the momentum form, K = I − M (M + hεX)⁻¹."""
 
     def __init__(self, eps, dt, mdot_check_every=10):
         self.eps, self.dt, self.every = float(eps), float(dt), mdot_check_every
@@ -55,7 +55,7 @@ class NDO:
 
 
 class Controller:
-    """smc, absmc or ndo_absmc (SPEC §2, §4) with the library's gains."""
+    """smc, absmc or ndo_absmc (docs/design.md §2, §4) with the library's gains."""
 
     def __init__(self, name, robot, gains, dt):
         self.name, self.robot, self.dt = name, robot, float(dt)

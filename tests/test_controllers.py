@@ -1,4 +1,4 @@
-"""The three control laws against SPEC §2 and §4 written out by hand, and their errors."""
+"""The three control laws against docs/design.md §2 and §4 written out by hand, and their errors."""
 
 import numpy as np
 import pytest
@@ -18,7 +18,7 @@ def _state(rng, robot):
 
 
 def _reference_absmc(robot, g, q, v, q_d, v_d, a_d, switch, D_hat):
-    """SPEC §2 term by term (slow, plain)."""
+    """docs/design.md §2 term by term (slow, plain)."""
     M = robot.mass_matrix(q)
     nle = robot.coriolis_matrix(q, v) @ v + robot.gravity(q)
     z1 = q - q_d

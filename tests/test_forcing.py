@@ -22,7 +22,7 @@ def test_stage_values_are_the_disturbance_at_the_stage_times():
     d = SinusoidDisturbance([2.0, 1.0, 0.5], [1.0, 2.0, 7.0]) + SmoothRandomDisturbance(3, 2)
     h, substeps = 1e-3, 3
     times = h * np.arange(2 * BLOCK + 5)
-    forcing = Forcing(d, times, h, substeps, NAMES)
+    forcing = Forcing(d, h, substeps, NAMES, periods=len(times) - 1)
     assert forcing.state is None
     hs = h / substeps
     for k in (0, 1, BLOCK - 1, BLOCK, BLOCK + 1, 2 * BLOCK + 4, 3):  # across blocks, and back
@@ -34,10 +34,19 @@ def test_stage_values_are_the_disturbance_at_the_stage_times():
                 np.testing.assert_allclose(block[i, row], d(t, None, np.zeros(3)), atol=1e-14)
 
 
+def test_without_a_known_length_blocks_go_on():
+    d = SinusoidDisturbance([2.0, 1.0, 0.5], [1.0, 2.0, 7.0])
+    bounded = Forcing(d, 1e-3, 2, NAMES, periods=BLOCK + 3)
+    unbounded = Forcing(d, 1e-3, 2, NAMES)
+    for k in (0, BLOCK + 3):
+        np.testing.assert_array_equal(unbounded.period(k), bounded.period(k))
+    assert unbounded.period(5 * BLOCK + 7).shape == (2, 3, 3)
+
+
 def test_state_terms_are_called_and_time_terms_sampled():
     d = paper_disturbance(0, 3)
     times = 1e-3 * np.arange(50)
-    forcing = Forcing(d, times, 1e-3, 2, NAMES)
+    forcing = Forcing(d, 1e-3, 2, NAMES, periods=len(times) - 1)
     assert forcing.state is None and len(forcing.timed) == 2  # friction: compiled
     np.testing.assert_array_equal(forcing.viscous, [1.5, 1.5, 1.5])
     q, v = np.zeros(3), np.array([0.3, -1.0, 2.0])
@@ -59,7 +68,7 @@ class _Quadratic(ViscousFriction):
 
 def test_other_state_terms_are_called_at_each_stage():
     d = _Quadratic(2.0) + ViscousFriction(1.0) + SinusoidDisturbance(1.0, 3.0)
-    forcing = Forcing(d, 1e-3 * np.arange(20), 1e-3, 1, NAMES)
+    forcing = Forcing(d, 1e-3, 1, NAMES, periods=19)
     assert isinstance(forcing.state, _Quadratic)
     q, v = np.zeros(3), np.array([0.5, -2.0, 1.0])
     out = np.empty(3)
@@ -76,7 +85,7 @@ class _BlowsUp(Disturbance):
 
 
 def test_a_non_finite_time_only_term_names_its_time_and_joint():
-    forcing = Forcing(_BlowsUp(), 1e-3 * np.arange(1001), 1e-3, 1, NAMES)
+    forcing = Forcing(_BlowsUp(), 1e-3, 1, NAMES, periods=1000)
     with pytest.raises(DivergenceError) as info:
         forcing.period(0)
     assert info.value.joint == "j2"

@@ -18,7 +18,7 @@ NAMES = ("c1", "k1", "gamma", "delta", "eta", "rho", "eps")
 def test_defaults_are_the_paper_gains():
     g = Gains()
     assert g == Gains.paper()
-    assert g.eps == 80.0 and g.rho == 0.8  # fixed by the paper (SPEC §5)
+    assert g.eps == 80.0 and g.rho == 0.8  # fixed by the paper (docs/design.md §5)
     assert g.gamma * (g.c1 + g.k1) > 0.25
     assert [f.name for f in dataclasses.fields(g)] == list(NAMES)
 

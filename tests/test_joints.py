@@ -1,5 +1,5 @@
 """Any-URDF handling: continuous joints (nq ≠ nv), locked fingers, mimic joints, missing
-effort limits and meshes, floating bases (SPEC §7)."""
+effort limits and meshes, floating bases (docs/design.md §7)."""
 
 import warnings
 

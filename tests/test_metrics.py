@@ -1,4 +1,4 @@
-"""SPEC §6 metrics on signals whose answer is known."""
+"""docs/design.md §6 metrics on signals whose answer is known."""
 
 import numpy as np
 import pytest

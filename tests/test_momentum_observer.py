@@ -1,4 +1,4 @@
-"""The generalised momentum observer (SPEC §3, "Alternative observer") behind the NDO's
+"""The generalised momentum observer (docs/design.md §3, "Alternative observer") behind the NDO's
 interface: exact discrete map, e^{−K_O t} convergence on the UR5 in closed loop, gains
 checked, and the fourth curve of ``absmc paper --momentum-observer``."""
 
@@ -117,7 +117,7 @@ def test_constant_disturbance_error_decays_like_exp_minus_K_O_t_on_the_ur5(K_O):
     robot, ref, d0 = _ur5_case()
     obs = MomentumObserver(K_O, H)
     ctrl = absmc.NDOABSMC(robot, absmc.Gains.for_robot(robot), dt=H, observer=obs)
-    assert ctrl.observer is obs and not ctrl._fused  # a custom observer: the generic path
+    assert ctrl.observer is obs and ctrl.path.name == "python"  # no compiled update
     res = absmc.simulate(ctrl, ref, duration=3.0, disturbance=absmc.ConstantDisturbance(d0),
                          substeps=2)
     D = res.d - res.d_hat
@@ -162,11 +162,13 @@ def test_bad_dt_refused(bad):
         MomentumObserver(10.0, bad)
 
 
-def test_per_joint_gain_of_the_wrong_length_refused_at_reset():
+def test_per_joint_gain_of_the_wrong_length_refused_with_the_controller():
     robot, ref, _ = _ur5_case()
-    ctrl = absmc.NDOABSMC(robot, dt=H, observer=MomentumObserver([1.0, 2.0], H))
     with pytest.raises(absmc.ConfigurationError, match="2 entries"):
-        ctrl.reset(ref(0.0)[0])
+        absmc.NDOABSMC(robot, dt=H, observer=MomentumObserver([1.0, 2.0], H))
+    obs = MomentumObserver([1.0, 2.0], H)
+    with pytest.raises(absmc.ConfigurationError, match="2 entries"):
+        obs.reset(6)
 
 
 def test_paper_gain_matches_the_ndo_slowest_mode():

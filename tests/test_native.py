@@ -13,7 +13,7 @@ import pytest
 from example_robot_data.robots_loader import ROBOTS
 
 import absmc
-from absmc import native
+from absmc.compiled import bridge
 
 FIXED_BASE = sorted(name for name, loader in ROBOTS.items()
                     if not loader.free_flyer and loader.urdf_filename)
@@ -23,9 +23,9 @@ FIELDS = ("q", "v", "z1", "tau", "d_hat", "D_hat")
 def test_the_extension_is_built():
     # CI installs with a C++ compiler: a missing extension there is a broken build, not a skip
     if os.environ.get("ABSMC_NATIVE") == "0":
-        assert not native.enabled()
+        assert not bridge.enabled()
     else:
-        assert native.enabled(), "absmc._native was not built: reinstall with a C++ compiler"
+        assert bridge.enabled(), "absmc._native was not built: reinstall with a C++ compiler"
 
 
 @pytest.fixture
@@ -47,8 +47,8 @@ def test_compiled_dynamics_are_pinocchios(name):
     for _ in range(5):
         q = pin.integrate(robot.model, robot.q_home, rng.uniform(-2, 2, robot.nv))
         v = rng.uniform(-2, 2, robot.nv)
-        for ours, theirs in zip(native.compiled_dynamics(model, q, v),
-                                native.bindings_dynamics(robot.model, data, q, v), strict=True):
+        for ours, theirs in zip(bridge.compiled_dynamics(model, q, v),
+                                bridge.bindings_dynamics(robot.model, data, q, v), strict=True):
             np.testing.assert_allclose(ours, theirs, rtol=0,
                                        atol=1e-12 * max(1.0, np.abs(theirs).max()))
 
@@ -57,38 +57,38 @@ def test_a_joint_kind_it_lacks_keeps_the_bindings():
     model = pin.Model()
     joint = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     model.appendBodyToJoint(joint, pin.Inertia.Random(), pin.SE3.Identity())
-    assert native.flatten(model) is None
-    assert native.native_model(model) is None
+    assert bridge.flatten(model) is None
+    assert bridge.native_model(model) is None
 
 
 def test_a_model_that_does_not_match_is_refused_with_a_warning(monkeypatch):
     robot = absmc.load_robot("ur5")
-    flatten = native.flatten
+    flatten = bridge.flatten
 
     def heavier(model):
         flat = flatten(model)
         flat["inertias"][2, 0] *= 1.01  # a body 1 % heavier than Pinocchio's
         return flat
 
-    monkeypatch.setattr(native, "flatten", heavier)
-    with pytest.warns(native.NativeMismatchWarning, match="ur5"):
-        assert native.native_model(robot.model, "ur5") is None
+    monkeypatch.setattr(bridge, "flatten", heavier)
+    with pytest.warns(bridge.NativeMismatchWarning, match="ur5"):
+        assert bridge.native_model(robot.model, "ur5") is None
 
 
 def test_switched_off_by_the_environment(bindings_only):
-    assert not native.enabled()
+    assert not bridge.enabled()
     assert absmc.load_robot("paper").native_model() is None
 
 
 def test_extension_refuses_malformed_model_arrays():
-    flat = native.flatten(absmc.load_robot("paper").model)
+    flat = bridge.flatten(absmc.load_robot("paper").model)
     with pytest.raises(ValueError, match="placements"):
-        native._native.Model(**{**flat, "placements": flat["placements"][:, :9].copy()})
+        bridge._native.Model(**{**flat, "placements": flat["placements"][:, :9].copy()})
     with pytest.raises(ValueError, match="kinds"):
-        native._native.Model(**{**flat, "kinds": flat["kinds"].astype(float)})
+        bridge._native.Model(**{**flat, "kinds": flat["kinds"].astype(float)})
     with pytest.raises(ValueError, match="parent"):
-        native._native.Model(**{**flat, "parents": np.array([0, 5])})
-    model = native._native.Model(**flat)
+        bridge._native.Model(**{**flat, "parents": np.array([0, 5])})
+    model = bridge._native.Model(**flat)
     with pytest.raises(TypeError, match="once"):  # a Step may hold it
         model.__init__(**flat)
 
@@ -160,24 +160,33 @@ def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant():
 
 
 def test_step_refuses_state_buffers_of_the_wrong_size():
+    from absmc.compiled import kernels
+    from absmc.compiled.layout import ControllerState
+
     robot = absmc.load_robot("ur5")
-    ctrl = absmc.NDOABSMC(robot)
-    ctrl.reset(robot.q_home)
-    _, state = ctrl._kernel_and_state()
-    w, *rest = state[3:]
-    address = ctrl._k.native_law(ctrl._k.absmc_step)
-    with pytest.raises(ValueError, match="w has 78 values"):
-        native.step(robot.native_model(), address, True, ctrl._k.Z1, (w[:-1], *rest))
-    with pytest.raises(ValueError, match="z1_row"):
-        native.step(robot.native_model(), address, True, 99, (w, *rest))
+    gains = absmc.Gains.for_robot(robot).for_joints(6)
+    address = kernels.native_law(kernels.absmc_step)
+    state = ControllerState(gains, 1e-3, 6, 6, True)
+    state.w = state.w[:-1]
+    with pytest.raises(ValueError, match="w holds 78 float64 values"):
+        bridge.step(robot.native_model(), address, True, state)
+    with pytest.raises(ValueError, match="nv = 2"):
+        bridge.step(robot.native_model(), address, True, ControllerState(
+            absmc.Gains.paper().for_joints(2), 1e-3, 2, 2, True))
+    good = ControllerState(gains, 1e-3, 6, 6, True)
+    with pytest.raises(ValueError, match="z1 must hold 6 values"):
+        bridge._native.Step(robot.native_model(), address, True, np.zeros(5), good.args)
+    with pytest.raises(ValueError, match="float64"):
+        bridge._native.Step(robot.native_model(), address, True, good.z1,
+                            (*good.args[:-1], np.zeros(8, np.float32)))
 
 
 def test_plant_refuses_buffers_of_the_wrong_size():
     model = absmc.load_robot("kinova").native_model()  # nq = 9, nv = 6
     with pytest.raises(ValueError, match="9 and 6"):
-        native.plant_step(model, np.zeros(6), np.zeros(6), 1e3)
+        bridge.plant_step(model, np.zeros(6), np.zeros(6), 1e3)
     q, v = np.zeros(9), np.zeros(6)
-    step = native.plant_step(model, q, v, 1e3)
+    step = bridge.plant_step(model, q, v, 1e3)
     q0 = pin.neutral(absmc.load_robot("kinova").model)
     assert step(np.zeros(6), v, v, 1e-3, None, None, None) is None
     assert step(q0, v, v, 1e-3, None, None, None) is True

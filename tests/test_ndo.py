@@ -1,4 +1,4 @@
-"""The discrete NDO (SPEC §3): a contraction for every ε, convergent in closed loop."""
+"""The discrete NDO (docs/design.md §3): a contraction for every ε, convergent in closed loop."""
 
 import warnings
 
@@ -80,7 +80,7 @@ def test_constant_disturbance_estimate_converges_in_closed_loop(robot_name, eps)
     # never diverges: the error never grows above its initial value
     assert np.all(np.isfinite(err))
     assert err.max() <= 1.0001 * e0
-    # exponential convergence at least at the rate of SPEC's bound
+    # exponential convergence at least at the rate of docs/design.md's bound
     obs = ctrl.observer
     assert obs.mdot_norm_sup < eps  # the bound's condition holds on these runs
     eig = np.array([np.linalg.eigvalsh(robot.mass_matrix(q))[[0, -1]] for q in res.q[::50]])
@@ -119,11 +119,11 @@ def test_bad_eps_or_dt_refused(bad):
 
 
 def test_eigenvalue_checks_skip_only_what_cannot_raise_the_sups():
-    from absmc.controllers import _kernels as k
+    from absmc.compiled.layout import OM_MREF
 
     n, rng = 6, np.random.default_rng(2)
-    om, os = np.zeros((k.OM_MATS, n, n)), np.zeros(k.OS_SIZE)
-    os[k.OS_MDOT_REF] = os[k.OS_MMAX_REF] = np.inf
+    obs = absmc.NonlinearDisturbanceObserver(eps=10.0, dt=H, mdot_check_every=1)
+    obs.reset(n)
     Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
     M0 = Q @ np.diag([10.0, 5, 4, 3, 2, 1]) @ Q.T
     skew = rng.normal(size=(n, n))
@@ -131,14 +131,15 @@ def test_eigenvalue_checks_skip_only_what_cannot_raise_the_sups():
     uu = np.outer(Q[:, 0], Q[:, 0])  # moving along the top eigenvector makes Weyl's bound tight
     mdot_sup = m_max_sup = 0.0
     exact = 0
+    zero = np.zeros(n)
     for i in range(600):
         a = 2 * (1 + i / 600) * np.sin(0.1 * i)  # swings, each a little wider than the last
         M, C = M0 + a * uu, C0 + 0.5 * a * uu
-        M_ref = om[k.OM_MREF].copy()
-        k._eig_checks(M, C, om, os)
-        exact += not np.array_equal(om[k.OM_MREF], M_ref)
+        M_ref = obs.state.om[OM_MREF].copy()
+        obs.update(zero, absmc.DynamicsTerms(M, np.linalg.inv(M), C, zero, zero), zero)
+        exact += not np.array_equal(obs.state.om[OM_MREF], M_ref)  # an eigenproblem solved
         mdot_sup = max(mdot_sup, np.abs(np.linalg.eigvalsh(C + C.T)).max())
         m_max_sup = max(m_max_sup, np.linalg.eigvalsh(M)[-1])
-        assert os[k.OS_MDOT_SUP] == pytest.approx(mdot_sup, rel=1e-12)
-        assert os[k.OS_MMAX_SUP] == pytest.approx(m_max_sup, rel=1e-12)
+        assert obs.mdot_norm_sup == pytest.approx(mdot_sup, rel=1e-12)
+        assert obs.m_max_sup == pytest.approx(m_max_sup, rel=1e-12)
     assert exact < 300  # most eigenvalue problems were skipped, none that mattered

@@ -55,7 +55,7 @@ def test_paper_reference():
     q0, v0, a0 = ref(0.0)
     np.testing.assert_array_equal(q0, [0.0, 0.0])
     np.testing.assert_allclose(v0, [0.07 * np.pi] * 2)
-    # 2 % of the amplitudes: the settling bands of SPEC §6
+    # 2 % of the amplitudes: the settling bands of docs/design.md §6
     assert 0.02 * ref.amplitude[0] == pytest.approx(0.004)
     assert 0.02 * ref.velocity_amplitude[0] == pytest.approx(0.0044, abs=1e-4)
 

@@ -188,12 +188,14 @@ def test_results_are_copies_not_views_of_pinocchio_data(paper):
     np.testing.assert_array_equal(n1, n1c)
 
 
-def test_update_dynamics_fills_the_views_in_place(ur5):
-    M, C, G = ur5.dynamics_views()
+def test_deprecated_data_views_still_fill_in_place(ur5):
+    with pytest.warns(DeprecationWarning, match="dynamics_views"):
+        M, C, G = ur5.dynamics_views()
     rng = np.random.default_rng(5)
     for _ in range(3):
         q, v = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
-        ur5.update_dynamics(q, v)
+        with pytest.warns(DeprecationWarning, match="update_dynamics"):
+            ur5.update_dynamics(q, v)
         np.testing.assert_allclose(np.triu(M), np.triu(ur5.mass_matrix(q)), atol=1e-12)
         np.testing.assert_allclose(C, ur5.coriolis_matrix(q, v), atol=1e-12)
         np.testing.assert_allclose(G, ur5.gravity(q), atol=1e-12)
@@ -412,7 +414,7 @@ def test_only_fixed_joints(tmp_path):
 
 
 def test_limit_without_effort_builds_with_no_effort_limit(tmp_path):
-    # urdfdom refuses a <limit> without effort; absmc fills it in as "no limit" (SPEC §7)
+    # urdfdom refuses a <limit> without effort; absmc fills it in as "no limit" (docs/design.md §7)
     text = THREE_JOINTS_URDF.replace('effort="30" ', "")
     robot = load_robot(write(tmp_path, "no_effort.urdf", text))
     assert np.isinf(robot.effort_limit).any()

@@ -27,7 +27,7 @@ from absmc import (
 )
 from absmc.robot import ROBOTS_DIR
 
-Q0 = np.array([0.1, 0.1])  # the paper's initial state (SPEC §5)
+Q0 = np.array([0.1, 0.1])  # the paper's initial state (docs/design.md §5)
 
 SLIDER_MASS = 2.5
 SLIDER_URDF = f"""<?xml version="1.0"?>
@@ -53,7 +53,7 @@ class ZeroTorque(Controller):
     def _reset_state(self) -> None:
         pass
 
-    def _law(self, z1, dz1, a_d, v, terms):
+    def law(self, z1, dz1, a_d, v, terms):
         return np.zeros(self.robot.nv)
 
 
@@ -66,7 +66,7 @@ class RampTorque(Controller):
     def _reset_state(self) -> None:
         self.k = 0
 
-    def _law(self, z1, dz1, a_d, v, terms):
+    def law(self, z1, dz1, a_d, v, terms):
         tau = np.full(self.robot.nv, self.F * self.k)
         self.k += 1
         return tau
@@ -75,11 +75,13 @@ class RampTorque(Controller):
 class NanAtStep(SMC):
     """SMC that returns NaN on joint index 1 at step 5."""
 
+    compiled_law = None  # its own law, on the python path (said, so no SlowPathWarning)
+
     def _reset_state(self) -> None:
         self.k = 0
 
-    def _law(self, z1, dz1, a_d, v, terms):
-        tau = super()._law(z1, dz1, a_d, v, terms)
+    def law(self, z1, dz1, a_d, v, terms):
+        tau = super().law(z1, dz1, a_d, v, terms)
         if self.k == 5:
             tau[1] = np.nan
         self.k += 1
@@ -159,7 +161,7 @@ def test_result_records_are_consistent(ndo_run):
 def test_ndo_absmc_tracks_the_paper_reference(ndo_run):
     z1 = np.abs(ndo_run.z1)
     assert np.all(z1[0] == pytest.approx(0.1))
-    assert np.all(z1[-1] < 0.004)  # from 0.1 rad into the 2 % band (SPEC §6) in 0.5 s
+    assert np.all(z1[-1] < 0.004)  # from 0.1 rad into the 2 % band (docs/design.md §6) in 0.5 s
     assert np.all(np.abs(ndo_run.tau) < 200.0)
 
 

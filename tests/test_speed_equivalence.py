@@ -96,28 +96,33 @@ def test_models_with_other_joints_are_not_vector_spaces():
     assert not absmc.load_robot("kinova").is_vector_space  # continuous joints, nq ≠ nv
 
 
-class SameLawGenericPath(absmc.NDOABSMC):
-    """Overrides the law (calling the built-in one), which selects the generic path."""
+class SameLawPythonPath(absmc.NDOABSMC):
+    """Overrides the law (calling the built-in one), which selects the python path."""
 
-    def _law(self, z1, dz1, a_d, v, terms):
-        return super()._law(z1, dz1, a_d, v, terms)
+    compiled_law = None
+
+    def law(self, z1, dz1, a_d, v, terms):
+        return super().law(z1, dz1, a_d, v, terms)
 
 
 class ForeignObserver(absmc.NonlinearDisturbanceObserver):
-    """The NDO as a subclass: not run inside the kernel, but through its update()."""
+    """The NDO with its own update(): not run inside the kernel, but called."""
+
+    def update(self, v, terms, tau_prev):
+        return super().update(v, terms, tau_prev)
 
 
 @pytest.mark.parametrize("make", [
-    lambda r, g: SameLawGenericPath(r, g),
+    lambda r, g: SameLawPythonPath(r, g),
     lambda r, g: absmc.NDOABSMC(r, g, observer=ForeignObserver(g.eps, 1e-3)),
 ])
-def test_generic_path_computes_what_the_compiled_step_does(make):
+def test_python_path_computes_what_the_compiled_step_does(make):
     robot = absmc.load_robot("paper")
     gains = absmc.Gains.paper()
     kw = _paper_kw(1.0)
     fast = absmc.simulate(absmc.NDOABSMC(robot, gains), absmc.paper_reference(), **kw)
     generic = make(robot, gains)
-    assert generic._run is None or not generic._cs[generic._k.CS_OBSERVE]
+    assert generic.path.name == "python"
     slow = absmc.simulate(generic, absmc.paper_reference(), **kw)
     for name in FIELDS:
         np.testing.assert_allclose(getattr(slow, name), getattr(fast, name), rtol=0, atol=TOL)

@@ -140,10 +140,11 @@ def test_info_lists_joints_limits_and_default_gains(capsys):
     text = capsys.readouterr().out
     assert "panda_joint4" in text and "-3.072" in text and "default gains" in text
     assert "locked" in text and "panda_finger_joint1" in text
-    assert "control step: compiled (absmc._native" in text
+    assert "control step: native: absmc._native" in text
 
 
 def test_info_says_when_the_step_runs_on_the_bindings(capsys, monkeypatch):
     monkeypatch.setenv("ABSMC_NATIVE", "0")
     assert main(["info", "ur5"]) == 0
-    assert "control step: Pinocchio's Python bindings" in capsys.readouterr().out
+    assert ("control step: bindings: Pinocchio's Python bindings, then the compiled law "
+            "(ABSMC_NATIVE=0)") in capsys.readouterr().out

@@ -1,7 +1,7 @@
 """Adaptive backstepping sliding mode control, with or without the NDO.
 
-Paper §3.2–3.3, SPEC §2: the paper's second method (``absmc``) and its proposed one
-(``ndo_absmc``).
+Paper §3.2–3.3, docs/design.md §2: the paper's second method (``absmc``) and its proposed
+one (``ndo_absmc``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from absmc.robot import DynamicsTerms, Robot
 
 
 class AdaptiveBacksteppingSMC(CompiledController):
-    """Backstepping sliding mode control with an adaptive estimate D̂ (SPEC §2).
+    """Backstepping sliding mode control with an adaptive estimate D̂ (docs/design.md §2).
 
     .. math::
 
@@ -31,8 +31,8 @@ class AdaptiveBacksteppingSMC(CompiledController):
     with σ(s) = sat(s/ρ) (paper eq. 17; sat(x) = x for |x| < 1, sign(x) otherwise, per
     joint) or sgn(s) (eq. 15), and d̂ from an observer or 0. The adaptive law is integrated
     by forward Euler at the control period. The law, and the NDO when it is the observer,
-    run compiled (:mod:`absmc.controllers._kernels`); another observer is called through
-    its :meth:`~DisturbanceObserver.update` on the generic path.
+    run compiled (:mod:`absmc.compiled.kernels`); an observer without a compiled update is
+    called through its :meth:`~DisturbanceObserver.update` on the ``"python"`` path.
 
     Args:
         robot: The controller's model.
@@ -42,35 +42,23 @@ class AdaptiveBacksteppingSMC(CompiledController):
         observer: A disturbance observer, or ``None`` (then D̂ estimates all of d).
     """
 
+    compiled_law = "absmc_step"
+
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  switching: str = "sat", observer: DisturbanceObserver | None = None):
-        super().__init__(robot, gains, dt)
         if switching not in ("sat", "sgn"):
             raise ConfigurationError(f"switching must be 'sat' or 'sgn', got {switching!r}")
+        super().__init__(robot, gains, dt, sat=switching == "sat", observer=observer)
         self.switching = switching
-        self.observer = observer
-        # The kernel embeds the NDO's update; any other observer needs the generic path.
-        self._observer_in_kernel = type(observer) is NonlinearDisturbanceObserver
-        self._fused = self._fused and (observer is None or self._observer_in_kernel)
 
-    def _reset_state(self) -> None:
-        k = self._k
-        n = self.robot.nv
-        if self.observer is not None:
-            self.observer.reset(n)
-        in_kernel = self._fused and self._observer_in_kernel
-        self._cs[k.CS_SAT] = self.switching == "sat"
-        self._cs[k.CS_OBSERVE] = in_kernel
-        self._obs = self.observer.kernel_state if in_kernel else self._no_observer()
+    def law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
+        """τ of docs/design.md §2 with every term given; D̂ advanced by one period."""
+        from absmc.compiled import kernels
 
-    def _kernel_and_state(self) -> tuple:
-        M, C, G = self.robot.dynamics_views()
-        return self._k.absmc_step, (M, C, G, self._w, self._wm, self._cs, *self._obs)
-
-    def _law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
         self._load_terms(z1, dz1, terms)
-        self._k.absmc_law(v, a_d, terms.C, terms.G, self._w, self._wm, self._cs, *self._obs)
-        tau = self._w[self._k.TAU].copy()
+        state = self.state
+        kernels.absmc_law(v, a_d, terms.C, terms.G, *state.args)
+        tau = state.tau.copy()
         if self.observer is not None:
             tau -= self.observer.update(v, terms, self._tau_prev)
         return tau
@@ -83,13 +71,13 @@ class AdaptiveBacksteppingSMC(CompiledController):
     @property
     def D_hat(self) -> np.ndarray:
         """The adaptive estimate D̂ (nv,) in [N·m] used at the next step."""
-        return self._w[self._k.D_HAT].copy()
+        return self.state.D_hat.copy()
 
     def estimate_buffers(self):
-        """d̂ and D̂ in the kernel's buffers when the whole step runs compiled."""
+        """d̂ and D̂ in the step's buffers when the whole step runs compiled."""
         if self._run is None:
             return None
-        return (None if self.observer is None else self.observer.d_hat), self._w[self._k.D_HAT]
+        return (None if self.observer is None else self.observer.d_hat), self.state.D_hat
 
 
 class ABSMC(AdaptiveBacksteppingSMC):

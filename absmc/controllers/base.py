@@ -5,10 +5,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
-import pinocchio as pin
 
+from absmc.compiled.layout import ControllerState
+from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
 from absmc.errors import ConfigurationError, ControllerStateError
 from absmc.gains import Gains
+from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
 
 
@@ -22,12 +24,17 @@ class Controller(ABC):
         while running:
             tau = ctrl(q, dq, q_d, dq_d, ddq_d)   # once per period
 
-    The observer and adaptive states advance inside each call by one period ``dt``.
+    The observer and adaptive states advance inside each call by one period ``dt``. A
+    controller may be used from one thread at a time; controllers that share a
+    :class:`Robot` may run in different threads (each owns its working data).
+
+    To write a new control law, subclass this (or :class:`CompiledController`) and
+    implement :meth:`law`; it is called once per period with every dynamics term.
 
     Args:
         robot: The controller's model of the arm.
-        gains: Shared gains (SPEC §2); :meth:`Gains.for_robot` (the SPEC §7 rule) by
-            default.
+        gains: Shared gains (docs/design.md §2); :meth:`Gains.for_robot` (the rule of
+            docs/design.md §7) by default.
         dt: Control period h in [s].
     """
 
@@ -44,6 +51,11 @@ class Controller(ABC):
         self._ready = False
         self.tau = np.zeros(robot.nv)
         self.s = np.zeros(robot.nv)
+
+    @property
+    def path(self) -> StepPath:
+        """Which code runs a period (docs/design.md §8.1): here ``"python"``, :meth:`law`."""
+        return StepPath(PYTHON, f"{type(self).__qualname__} has no compiled step")
 
     def reset(self, q0, v0=None) -> None:
         """Start a run from measured state (q0, q̇0); q̇0 = 0 by default."""
@@ -88,10 +100,10 @@ class Controller(ABC):
                 r.check_v(v_d, "v_d"), r.check_v(a_d, "a_d"))
 
     def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
-        """Checks, z1 = q ⊖ q_d (paper §3.2, step 1), every dynamics term, then :meth:`_law`."""
+        """Checks, z1 = q ⊖ q_d (paper §3.2, step 1), every dynamics term, then :meth:`law`."""
         q, v, q_d, v_d, a_d = self._checked(q, v, q_d, v_d, a_d)
         z1 = self.robot.difference(q_d, q)
-        return self._law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v))
+        return self.law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v))
 
     step = __call__
 
@@ -100,9 +112,17 @@ class Controller(ABC):
         """Reset observer and adaptive states."""
 
     @abstractmethod
-    def _law(self, z1: np.ndarray, dz1: np.ndarray, a_d: np.ndarray, v: np.ndarray,
-             terms: DynamicsTerms) -> np.ndarray:
-        """The control law: τ (nv,) from the errors and the dynamics at the sample."""
+    def law(self, z1: np.ndarray, dz1: np.ndarray, a_d: np.ndarray, v: np.ndarray,
+            terms: DynamicsTerms) -> np.ndarray:
+        """The control law: τ (nv,) in [N·m] from the errors and the dynamics at the sample.
+
+        Args:
+            z1: Position error q ⊖ q_d (nv,).
+            dz1: Velocity error q̇ − q̇_d (nv,).
+            a_d: Reference acceleration q̈_d (nv,).
+            v: Measured velocity q̇ (nv,).
+            terms: M, M⁻¹, C, G and C q̇ + G at the measured state.
+        """
 
     @property
     def d_hat(self) -> np.ndarray | None:
@@ -124,138 +144,98 @@ class Controller(ABC):
         return None
 
 
-def compiled_kernels():
-    """The module of compiled kernels; numba is imported with it, on first use only."""
-    from absmc.controllers import _kernels
-
-    return _kernels
-
-
 class CompiledController(Controller):
-    """A controller whose whole period runs as one compiled kernel on preallocated buffers.
+    """A controller whose whole period can run as one compiled kernel (docs/design.md §8).
 
-    The fast path (SPEC §8): three Pinocchio passes give M, C and G, then one kernel checks
-    the inputs, forms z1 and ż1 and runs the law, the observer and the adaptive law;
-    nothing is allocated but the returned copy of τ. With absmc._native (:mod:`absmc.native`)
-    the passes and the kernel are one compiled call on the extension's own data; without
-    it the passes fill the robot's data through Pinocchio's bindings
-    (:meth:`Robot.update_dynamics`). Inputs that are not float arrays of the right sizes,
-    or not finite, fall back to the usual checks, which convert them or raise the usual
-    ShapeError or NonFiniteError.
+    A subclass names, in :attr:`compiled_law`, the step kernel of
+    :mod:`absmc.compiled.kernels` that computes exactly its :meth:`law`. Then three
+    Pinocchio passes give M, C and G and one kernel checks the inputs, forms z1 and ż1 and
+    runs the law, the NDO and the adaptive law on the buffers of :attr:`state`; nothing is
+    allocated but the returned copy of τ. :attr:`path` says which code runs
+    (:func:`absmc.compiled.step.choose_path` decides, once, at construction).
 
-    The kernel runs only when the class that defines :meth:`_law` also defines
-    :meth:`_kernel_and_state`: a subclass that overrides :meth:`_law` gets the generic path
-    (:meth:`Controller._step`), which calls its law with every dynamics term.
+    A subclass that overrides :meth:`law` runs its own law on the ``"python"`` path (about
+    15 times slower; said once in a :class:`~absmc.compiled.step.SlowPathWarning` unless
+    the subclass declares ``compiled_law = None`` itself). So does a controller whose
+    observer has no compiled update (:attr:`DisturbanceObserver.runs_compiled`).
+
+    Args:
+        robot: The controller's model of the arm.
+        gains: Shared gains.
+        dt: Control period h in [s].
+        sat: sat(s/ρ) switching (``True``) or sgn(s).
+        observer: The disturbance observer, or ``None``.
     """
 
-    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3):
+    #: Name of the kernel in :mod:`absmc.compiled.kernels` that computes :meth:`law`
+    #: exactly, or ``None`` (then :meth:`law` runs in Python).
+    compiled_law: str | None = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "law" in cls.__dict__ and "compiled_law" not in cls.__dict__:
+            cls.compiled_law = None  # no kernel computes this class's own law
+            cls._overrides_law = True
+
+    _overrides_law = False
+
+    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
+                 sat: bool = False, observer: DisturbanceObserver | None = None):
         super().__init__(robot, gains, dt)
-        k = self._k = compiled_kernels()
-        n = robot.nv
-        self._w = np.zeros((k.W_ROWS, n))
-        for row, gain in ((k.C1, "c1"), (k.K1, "k1"), (k.GAMMA, "gamma"), (k.DELTA, "delta"),
-                          (k.ETA, "eta"), (k.RHO, "rho")):
-            self._w[row] = self._g[gain]
-        self._wm = np.zeros((2, n, n))
-        self._cs = np.zeros(k.CS_SIZE)
-        self._cs[k.CS_DT] = self.dt
-        self._cs[k.CS_NQ] = robot.nq
-        self._cs[k.CS_VECTOR_SPACE] = robot.is_vector_space
-        self._tau = self._w[k.TAU]
-        owner = next(c for c in type(self).__mro__ if "_law" in c.__dict__)
-        self._fused = "_kernel_and_state" in owner.__dict__
+        self.observer = observer
+        if observer is not None:
+            observer.reset(robot.nv)
+        #: The compiled state (docs/design.md §8.2): named views of the step's buffers.
+        self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
+                                     robot.is_vector_space, sat=sat)
+        self._path = self._choose_path()
         self._run = None
 
-    def reset(self, q0, v0=None) -> None:
-        """Start a run from measured state (q0, q̇0); q̇0 = 0 by default."""
-        super().reset(q0, v0)
-        k = self._k
-        for row in (k.D_HAT, k.TAU, k.S):
-            self._w[row] = 0.0
-        self._cs[k.CS_HAS_TAU] = 0.0
-        self.s = self._w[k.S]
-        self._run = self._fast_step() if self._fused else None
+    def _choose_path(self) -> StepPath:
+        cls = type(self)
+        if cls.compiled_law is None:
+            return choose_path(self.robot, f"{cls.__qualname__} overrides law()",
+                               fixable=cls._overrides_law)
+        observer = self.observer
+        if observer is not None and not observer.runs_compiled:
+            return choose_path(self.robot, f"the observer {type(observer).__qualname__} "
+                                           "has no compiled update")
+        return choose_path(self.robot)
+
+    @property
+    def path(self) -> StepPath:
+        """Which code runs a period: ``"native"``, ``"bindings"`` or ``"python"``, and why."""
+        return self._path
+
+    def _reset_state(self) -> None:
+        """Zero the compiled state and the observer's; build this run's step."""
+        observer = self.observer
+        if observer is not None:
+            observer.reset(self.robot.nv)
+        state = self.state
+        state.reset()
+        compiled = self._path.name != PYTHON
+        state.attach(observer.state if compiled and observer is not None else None)
+        self.s = state.s
+        self._run = None
+        if compiled:
+            from absmc.compiled import kernels
+
+            self._run = compiled_run(self._path, self.robot, getattr(kernels, self.compiled_law),
+                                     state, self._checked)
+            self._tau_prev = self.tau = state.tau
 
     def __call__(self, q, v, q_d, v_d, a_d) -> np.ndarray:
         """One control period, as :meth:`Controller.__call__` (same inputs, output, errors)."""
         run = self._run
-        if run is None:  # before reset, or the generic path
+        if run is None:  # before reset, or the python path
             return super().__call__(q, v, q_d, v_d, a_d)
         return run(q, v, q_d, v_d, a_d)
 
     step = __call__
 
-    def _fast_step(self):
-        """The whole period as one closure over the buffers (SPEC §8).
-
-        With the compiled extension (:mod:`absmc.native`), one call that runs Pinocchio's
-        three passes and the kernel; without it, Pinocchio's bindings and then the kernel.
-        τ lives in the work buffer, so ``self.tau`` (and τ_{k−1}) is that buffer; the
-        closure returns a copy.
-        """
-        kernel, state = self._kernel_and_state()
-        self._tau_prev = self.tau = self._tau
-        native = self.robot.native_model()
-        if native is None:
-            return self._bindings_step(kernel, state)
-        return self._native_step(native, kernel, state[3:])
-
-    def _native_step(self, native, kernel, state):
-        """One call of the extension per period; inputs it refuses are checked, converted."""
-        from absmc import native as compiled
-
-        k = self._k
-        step = compiled.step(native, k.native_law(kernel), self.robot.is_vector_space, k.Z1,
-                             state)
-        tau, ok, checked = self._tau, k.OK, self._checked
-
-        def run(q, v, q_d, v_d, a_d):
-            if step(q, v, q_d, v_d, a_d) != ok:  # converted (or an error raised), once more
-                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)])
-            return tau.copy()
-        return run
-
-    def _bindings_step(self, kernel, state):
-        """Pinocchio's bindings (:meth:`Robot.update_dynamics`, inlined), then the kernel."""
-        robot, k = self.robot, self._k
-        kernel = k.entry_point(kernel)
-        M, C, G, w, wm, cs, ov, om, os = state
-        m, d = robot.model, robot.data
-        crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-        tau, ok, checked = self._tau, k.OK, self._checked
-        vector_space, difference, z1 = robot.is_vector_space, robot.difference, self._w[k.Z1]
-
-        def run(q, v, q_d, v_d, a_d):
-            try:
-                if not vector_space:
-                    z1[:] = difference(q_d, q)
-                crba(m, d, q)
-                coriolis(m, d, q, v)
-                gravity(m, d, q)
-                status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os)
-            except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
-                status = -1
-            if status != ok:  # once more with converted inputs (float vectors of the right
-                return run(*checked(q, v, q_d, v_d, a_d))  # sizes), or an error raised
-            return tau.copy()
-        return run
-
-    def _no_observer(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Observer buffers for a step kernel that runs without the NDO (left untouched)."""
-        k, n = self._k, self.robot.nv
-        return np.zeros((k.O_ROWS, n)), np.zeros((k.OM_MATS, n, n)), np.zeros(k.OS_SIZE)
-
-    @abstractmethod
-    def _kernel_and_state(self) -> tuple:
-        """The compiled step and the buffers it takes after (q, q̇, q_d, q̇_d, q̈_d).
-
-        The kernel reads M, C and G from the robot's data (filled just before), leaves τ
-        in the work buffer's TAU row and returns its status.
-        """
-
     def _load_terms(self, z1: np.ndarray, dz1: np.ndarray, terms: DynamicsTerms) -> None:
-        """Put z1, ż1 and M into the kernel's buffers (generic path)."""
-        k = self._k
-        self._w[k.Z1] = z1
-        self._w[k.DZ1] = dz1
-        self._wm[k.M_SYM] = terms.M
+        """Put z1, ż1 and M into the state's buffers (python path)."""
+        self.state.z1[:] = z1
+        self.state.dz1[:] = dz1
+        self.state.M[:] = terms.M

@@ -1,4 +1,4 @@
-"""Disturbance observers: estimate d in M q̈ + C q̇ + G = τ + d (SPEC §3)."""
+"""Disturbance observers: estimate d in M q̈ + C q̇ + G = τ + d (docs/design.md §3)."""
 
 from absmc.observers.base import DisturbanceObserver
 from absmc.observers.momentum import MomentumObserver

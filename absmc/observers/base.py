@@ -10,15 +10,29 @@ from absmc.robot import DynamicsTerms
 
 
 class DisturbanceObserver(ABC):
-    """Estimates the lumped disturbance d of SPEC §1 once per control period.
+    """Estimates the lumped disturbance d of docs/design.md §1 once per control period.
 
     The controller calls :meth:`reset` with the initial state, then :meth:`update` once
     per period with the measured state, the dynamics terms at it and the torque it
     applied over the period that just ended.
+
+    An observer whose update also exists as a compiled kernel declares it with
+    ``runs_compiled = True`` and keeps its state in ``self.state`` (an
+    :class:`absmc.compiled.layout.ObserverState`); the controller's compiled step then runs
+    that kernel instead of calling :meth:`update`. A subclass that overrides :meth:`update`
+    runs its own update (``runs_compiled`` is then ``False`` unless it says otherwise).
     """
 
     #: Current estimate d̂ (nv,) in [N·m].
     d_hat: np.ndarray
+
+    #: Whether a compiled kernel computes exactly :meth:`update` (docs/design.md §8.1).
+    runs_compiled: bool = False
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "update" in cls.__dict__ and "runs_compiled" not in cls.__dict__:
+            cls.runs_compiled = False  # its own update: no kernel computes it
 
     @abstractmethod
     def reset(self, nv: int) -> None:

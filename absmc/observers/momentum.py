@@ -1,4 +1,4 @@
-"""The generalised momentum observer (GMO) for n joints (SPEC §3, "Alternative observer").
+"""The generalised momentum observer (GMO) for n joints (docs/design.md §3, "Alternative observer").
 
 An alternative to the paper's NDO behind the same :class:`DisturbanceObserver` interface:
 no M⁻¹, no ε > sup ‖Ṁ‖ condition and a decoupled, pose-independent error dynamics.
@@ -16,7 +16,7 @@ first-order low-pass of its own disturbance with time constant 1/K_O,i, whatever
 pose, so for constant d the error D = d − r decays exactly like e^{−K_O t} per joint.
 
 Discrete time, exact for a disturbance held over each period. The same one-step estimate
-of d as the NDO (SPEC §3),
+of d as the NDO (docs/design.md §3),
 
 .. math::
 

@@ -1,4 +1,4 @@
-"""The nonlinear disturbance observer (NDO) for n joints (paper §3.1, SPEC §3).
+"""The nonlinear disturbance observer (NDO) for n joints (paper §3.1, docs/design.md §3).
 
 Its discrete form is a contraction for every ε > 0.
 
@@ -14,7 +14,7 @@ so that for constant d the error D = d − d̂ obeys Ḋ = −L D.
 
 Discrete time. Forward Euler of ż is stable only while the spectral radius of I − hL
 stays below one, which caps ε at a few tens on the UR5 at 1 kHz. This module uses the
-momentum form of SPEC §3 instead. With p = M q̇ and Ṁ = C + Cᵀ the plant gives
+momentum form of docs/design.md §3.3 instead. With p = M q̇ and Ṁ = C + Cᵀ the plant gives
 ṗ = τ + d + Cᵀ q̇ − G, so over one period
 
 .. math::
@@ -44,6 +44,7 @@ import warnings
 
 import numpy as np
 
+from absmc.compiled.layout import ObserverState, lower_triangular_ones
 from absmc.errors import ConfigurationError, GainsError
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms
@@ -51,11 +52,6 @@ from absmc.robot import DynamicsTerms
 
 class ObserverConditionWarning(UserWarning):
     """ε was below sup ‖Ṁ‖₂ along a run: the NDO's convergence is not guaranteed."""
-
-
-def lower_triangular_ones(n: int) -> np.ndarray:
-    """X: the n×n lower-triangular matrix of ones (paper eq. 5 for n = 2)."""
-    return np.tril(np.ones((n, n)))
 
 
 def convergence_rate_bound(eps: float, mdot_sup: float, m_max: float) -> float:
@@ -74,7 +70,10 @@ def convergence_rate_bound(eps: float, mdot_sup: float, m_max: float) -> float:
 
 
 class NonlinearDisturbanceObserver(DisturbanceObserver):
-    """The paper's NDO for n joints in the contracting discrete form of SPEC §3.
+    """The paper's NDO for n joints in the contracting discrete form of docs/design.md §3.3.
+
+    Its update runs compiled (:func:`absmc.compiled.kernels.ndo_update`), inside the
+    controller's step when the controller runs compiled.
 
     Args:
         eps: Observer gain ε > 0 in [kg·m²/s].
@@ -82,6 +81,8 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         mdot_check_every: Evaluate ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ every this many updates (its
             eigenvalue costs more than the observer itself); 0 to never.
     """
+
+    runs_compiled = True
 
     def __init__(self, eps: float, dt: float, *, mdot_check_every: int = 10):
         if not (np.isfinite(eps) and eps > 0):
@@ -91,42 +92,37 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         self.eps = float(eps)
         self.dt = float(dt)
         self.mdot_check_every = int(mdot_check_every)
+        self.state = ObserverState(0, self.dt, self.eps, self.mdot_check_every)
         self.reset(0)
 
     def reset(self, nv: int) -> None:
-        """Forget the past: d̂ = 0, no previous sample."""
-        from absmc.controllers import _kernels as k  # numba, on first use
-
-        self._k = k
+        """Forget the past: d̂ = 0, no previous sample (in place when nv is unchanged)."""
+        if nv != self.state.nv:
+            self.state = ObserverState(nv, self.dt, self.eps, self.mdot_check_every)
+        else:
+            self.state.reset()
         self._X = lower_triangular_ones(nv)
-        ov = np.zeros((k.O_ROWS, nv))
-        om = np.zeros((k.OM_MATS, nv, nv))
-        om[k.OM_HEPSX] = self.dt * self.eps * self._X
-        os = np.zeros(k.OS_SIZE)
-        os[k.OS_DT] = self.dt
-        os[k.OS_EVERY] = self.mdot_check_every
-        os[k.OS_MDOT_REF] = os[k.OS_MMAX_REF] = np.inf  # no exact check yet
-        #: The observer's state as the compiled update reads and writes it (rows and
-        #: scalars described in :mod:`absmc.controllers._kernels`): d̂_k, p_{k−1},
-        #: β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, hεX, K_{k−1}, the sample count and the
-        #: sup of ‖Ṁ‖₂ and λmax(M) seen so far.
-        self.kernel_state = (ov, om, os)
         self._no_tau = np.zeros(nv)
+
+    @property
+    def kernel_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ov, om, os): the buffers the compiled update reads and writes (``state.args``)."""
+        return self.state.args
 
     @property
     def d_hat(self) -> np.ndarray:
         """The current estimate d̂ (nv,) in [N·m] (a view, updated in place)."""
-        return self.kernel_state[0][self._k.O_DHAT]
+        return self.state.d_hat
 
     @property
     def mdot_norm_sup(self) -> float:
         """The largest ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ over the checked samples since reset."""
-        return float(self.kernel_state[2][self._k.OS_MDOT_SUP])
+        return self.state.mdot_sup
 
     @property
     def m_max_sup(self) -> float:
         """The largest λmax(M) in [kg·m²] over the checked samples since reset."""
-        return float(self.kernel_state[2][self._k.OS_MMAX_SUP])
+        return self.state.m_max_sup
 
     def gain(self, M: np.ndarray) -> np.ndarray:
         """K = (I + h L)⁻¹ h L = I − M (M + h ε X)⁻¹ at inertia M (the update's gain)."""
@@ -140,10 +136,12 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
 
         ‖Ṁ‖₂ and λmax(M) are evaluated every ``mdot_check_every`` samples, from the first.
         """
+        from absmc.compiled import kernels  # numba, on first use
+
         has_tau = tau_prev is not None
-        return self._k.ndo_update(np.asarray(v, dtype=float), terms.M, terms.C, terms.G,
+        return kernels.ndo_update(np.asarray(v, dtype=float), terms.M, terms.C, terms.G,
                                   tau_prev if has_tau else self._no_tau, has_tau,
-                                  *self.kernel_state).copy()
+                                  *self.state.args).copy()
 
     def check_condition(self) -> bool:
         """Warn (ObserverConditionWarning) if ε ≤ sup ‖Ṁ‖₂ seen so far; return whether it held."""
@@ -152,7 +150,7 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
             warnings.warn(
                 f"NDO gain eps = {self.eps:g} is below sup ||dM/dt|| = {self.mdot_norm_sup:.3g} "
                 "seen on this run: convergence of the disturbance estimate is not "
-                "guaranteed (SPEC §3); raise eps",
+                "guaranteed (docs/design.md §3.4); raise eps",
                 ObserverConditionWarning,
                 stacklevel=2,
             )

@@ -1,9 +1,10 @@
-"""Compiled kernels of one control period and of one RK4 stage (numba, SPEC §8).
+"""Compiled kernels of one control period and of one RK4 stage (numba, docs/design.md §8).
 
 A control step on a 6-joint arm is a few dozen operations on 6-vectors and 6×6 matrices.
 Done with whole-array NumPy, each operation costs about 1 µs of call overhead and the step
 costs 10–20 times what Pinocchio needs for M, C and G. Here the whole step (input checks,
-control law, observer and adaptive law) is one compiled call on preallocated buffers.
+control law, observer and adaptive law) is one compiled call on preallocated buffers, laid
+out by :mod:`absmc.compiled.layout` (the only place that says which row holds what).
 
 The arithmetic is the one of the plain NumPy formulas, written element by element in the
 same order; only the small linear algebra differs in rounding: a Cholesky solve for M⁻¹ s
@@ -11,24 +12,9 @@ in place of Pinocchio's M⁻¹, an LU of M + hεX (partial pivoting) applied to 
 place of the gain matrix K = I − M (M + hεX)⁻¹, and Jacobi rotations for the eigenvalues
 of the ‖Ṁ‖ check. A 10 s paper run matches the plain version to 1e-13.
 
-This module imports numba, so :mod:`absmc` imports it on first use only (``import absmc``
-stays light). The kernels are compiled once per machine and cached next to this file (or
-in numba's user cache when that folder is read-only).
-
-Buffer layouts (rows of one float array, each row of length nv):
-
-- Controller work ``w``: rows ``C1, K1, GAMMA, DELTA, ETA, RHO`` (gains), ``D_HAT`` (D̂),
-  ``TAU`` (τ of the last step), ``S`` (sliding variable), ``Z1``, then scratch.
-- Controller scalars ``cs``: ``[dt, has_tau, nq, vector_space, sat, observe]`` (h in [s];
-  the others 0/1 flags or a size). On a vector space the kernel computes z1 = q − q_d;
-  otherwise the caller writes z1 = q ⊖ q_d into ``w[Z1]`` first.
-- Controller matrices ``wm`` (2, nv, nv): symmetrised M and the Cholesky factor of M.
-- NDO state ``ov`` rows ``O_DHAT`` (d̂), ``O_PPREV`` (p_{k−1}), ``O_BPREV`` (β_{k−1}),
-  ``O_PIV`` (row swaps of the LU), then scratch; ``om`` (OM_MATS, nv, nv): ``hεX``,
-  M_{k−1}, the LU factors of M_{k−1} + hεX, two scratch, then C + Cᵀ and M at the last
-  exact eigenvalue check; ``os`` scalars ``[dt, count, has_prev, mdot_sup, m_max_sup,
-  check_every, mdot_ref, m_max_ref]`` (the last two: ‖C + Cᵀ‖₂ and λmax(M) at those
-  checks, +inf before the first).
+This module imports numba, so absmc imports it on first use only (``import absmc`` stays
+light). The kernels are compiled once per machine and cached next to this file (or in
+numba's user cache when that folder is read-only).
 """
 
 from __future__ import annotations
@@ -38,21 +24,58 @@ import math
 import numba as nb
 import numpy as np
 
-# Controller work rows.
-C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE = range(14)
-W_ROWS = 14
-CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE = range(6)
-CS_SIZE = 6
-# Controller matrices.
-M_SYM, CHOL = range(2)
-# NDO state rows, matrices and scalars.
-O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X = range(7)
-O_ROWS = 7
-OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z, OM_AREF, OM_MREF = range(7)
-OM_MATS = 7
-OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_MDOT_REF, OS_MMAX_REF = (
-    range(8))
-OS_SIZE = 8
+from absmc.compiled.layout import (
+    C1,
+    CHOL,
+    CS_DT,
+    CS_HAS_TAU,
+    CS_NQ,
+    CS_OBSERVE,
+    CS_SAT,
+    CS_SIZE,
+    CS_VECTOR_SPACE,
+    D_HAT,
+    DELTA,
+    DZ1,
+    ETA,
+    GAMMA,
+    K1,
+    M_SYM,
+    NLE,
+    O_BPREV,
+    O_DHAT,
+    O_P,
+    O_PIV,
+    O_PPREV,
+    O_R,
+    O_ROWS,
+    O_X,
+    OM_A,
+    OM_AREF,
+    OM_HEPSX,
+    OM_LU,
+    OM_MATS,
+    OM_MPREV,
+    OM_MREF,
+    OM_Z,
+    OS_COUNT,
+    OS_DT,
+    OS_EVERY,
+    OS_HAS_PREV,
+    OS_MDOT_REF,
+    OS_MDOT_SUP,
+    OS_MMAX_REF,
+    OS_MMAX_SUP,
+    OS_SIZE,
+    RHO,
+    TAU,
+    TMP,
+    W_ROWS,
+    WM_MATS,
+    Z1,
+    S,
+    U,
+)
 
 #: Status codes of the step kernels.
 OK, BAD_INPUT = 0, 1
@@ -279,7 +302,7 @@ def _eig_checks(M, C, om, os):
 
 @nb.njit(**_JIT)
 def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
-    """One NDO update (SPEC §3, momentum form); d̂_k lands in ``ov[O_DHAT]``.
+    """One NDO update (docs/design.md §3.3, momentum form); d̂_k lands in ``ov[O_DHAT]``.
 
     p_k = M_k q̇_k; y = (p_k − p_{k−1})/h − τ_{k−1} − β_{k−1}; with r = y − d̂,
     d̂ += K_{k−1} r = r − M_{k−1} (M_{k−1} + hεX)⁻¹ r; then β_k = C_kᵀ q̇_k − G_k, the LU
@@ -345,7 +368,7 @@ def _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
 
 @nb.njit(**_JIT)
 def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
-    """SPEC §2 from z1, ż1 in ``w`` and M in ``wm``: τ into ``w[TAU]``, then D̂ advanced.
+    """The law of docs/design.md §2 (z1, ż1 in ``w``, M in ``wm``): τ into ``w[TAU]``, D̂ advanced.
 
     τ = C q̇ + G − D̂ + M u (− d̂ with the NDO when ``cs[CS_OBSERVE]``), then
     D̂ += h η M⁻¹ s (forward Euler of dD̂/dt = η M⁻ᵀ s; M = Mᵀ).
@@ -383,7 +406,7 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
 
 @nb.njit(**_JIT)
 def _smc_law(v, a_d, C, G, w, wm, cs):
-    """SPEC §4 from z1, ż1 in ``w``: τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G into ``w[TAU]``."""
+    """The SMC of docs/design.md §4: τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G into ``w[TAU]``."""
     n = w.shape[1]
     M = wm[M_SYM]
     z1, dz1, s, u = w[Z1], w[DZ1], w[S], w[U]
@@ -451,29 +474,33 @@ def smc_law(v, a_d, C, G, w, wm, cs):
 
 # ---------------------------------------------------------------------------- C entry points
 # For absmc._native, which runs Pinocchio's passes in C++ and then calls a step kernel at its
-# C address (SPEC §8): the same steps on raw buffers, M and C in Pinocchio's column-major
-# layout. ``native_law`` compiles them on first use (cached like the others).
+# C address (docs/design.md §8.3): the same steps on raw buffers, M and C in Pinocchio's
+# column-major layout, the state as an array of pointers to the buffers of
+# :attr:`ControllerState.args <absmc.compiled.layout.ControllerState.args>`, in order. The C++
+# side passes them through without knowing their layout. ``native_law`` compiles them on
+# first use (cached like the others).
 _ptr = nb.types.CPointer(nb.float64)
-_NATIVE_SIG = nb.int64(_ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr,
-                       _ptr, _ptr, nb.int64, nb.int64)
+_NATIVE_SIG = nb.int64(_ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, nb.types.CPointer(_ptr),
+                       nb.int64, nb.int64)
 
 
 @nb.njit(**_JIT)
-def _views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
+def _views(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
     """The step's buffers as arrays of their layouts (absmc._native's argument order)."""
     return (nb.carray(q, nq), nb.carray(v, nv), nb.carray(q_d, nq), nb.carray(v_d, nv),
             nb.carray(a_d, nv), nb.farray(M, (nv, nv)), nb.farray(C, (nv, nv)),
-            nb.carray(G, nv), nb.carray(w, (W_ROWS, nv)), nb.carray(wm, (2, nv, nv)),
-            nb.carray(cs, CS_SIZE), nb.carray(ov, (O_ROWS, nv)), nb.carray(om, (OM_MATS, nv, nv)),
-            nb.carray(os, OS_SIZE))
+            nb.carray(G, nv), nb.carray(state[0], (W_ROWS, nv)),
+            nb.carray(state[1], (WM_MATS, nv, nv)), nb.carray(state[2], CS_SIZE),
+            nb.carray(state[3], (O_ROWS, nv)), nb.carray(state[4], (OM_MATS, nv, nv)),
+            nb.carray(state[5], OS_SIZE))
 
 
-def _absmc_step_c(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
-    return _absmc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv))
+def _absmc_step_c(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
+    return _absmc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv))
 
 
-def _smc_step_c(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv):
-    return _smc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, nq, nv))
+def _smc_step_c(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
+    return _smc_step(*_views(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv))
 
 
 _C_ENTRIES = {"absmc_step": _absmc_step_c, "smc_step": _smc_step_c}

@@ -1,0 +1,209 @@
+"""The compiled state's layout, defined once (docs/design.md §8.2).
+
+A compiled control step works on preallocated float64 buffers: the controller's work rows
+``w`` (nv values each), its matrices ``wm``, its scalars ``cs``, and the NDO's rows ``ov``,
+matrices ``om`` and scalars ``os``. This module is the only place that says which row holds
+what. The kernels (:mod:`absmc.compiled.kernels`) index the buffers with its constants;
+controllers and observers build their state here (:class:`ControllerState`,
+:class:`ObserverState`) and read it through named views (``state.tau``, ``state.D_hat``,
+``observer_state.d_hat``); the kernels' argument tuple is :attr:`ControllerState.args`, and
+the C++ step (``absmc._native``) receives the buffers themselves as arguments, so it holds
+no copy of the layout.
+
+To add a gain: give it a row below (before ``D_HAT``; ``W_ROWS`` follows), add its name to
+:data:`GAIN_ROWS`, and read ``w[ITS_ROW, i]`` in the law's kernel. :class:`absmc.Gains`
+must carry a field of that name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+# Controller work rows ``w`` (W_ROWS, nv): the gains, D̂, τ of the last step, the sliding
+# variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
+# C q̇).
+C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE = range(14)
+W_ROWS = NLE + 1
+#: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
+GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
+
+# Controller scalars ``cs``: h [s]; whether τ_{k−1} exists; nq; whether q lives in a vector
+# space (then the kernel forms z1 = q − q_d itself, else the caller writes q ⊖ q_d into
+# w[Z1] first); sat (1) or sgn (0) switching; whether the NDO runs inside the step.
+CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE = range(6)
+CS_SIZE = CS_OBSERVE + 1
+
+# Controller matrices ``wm`` (WM_MATS, nv, nv): symmetrised M, scratch for its Cholesky
+# factor.
+M_SYM, CHOL = range(2)
+WM_MATS = CHOL + 1
+
+# NDO rows ``ov`` (O_ROWS, nv): d̂, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, the LU's
+# row swaps, then scratch.
+O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X = range(7)
+O_ROWS = O_X + 1
+# NDO matrices ``om`` (OM_MATS, nv, nv): hεX, M_{k−1}, the LU factors of M_{k−1} + hεX, two
+# scratch, then C + Cᵀ and M at the last exact eigenvalue check.
+OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z, OM_AREF, OM_MREF = range(7)
+OM_MATS = OM_MREF + 1
+# NDO scalars ``os``: h [s]; samples taken; whether a previous sample exists; sup ‖Ṁ‖₂ and
+# sup λmax(M) so far; the check period in samples; ‖C + Cᵀ‖₂ and λmax(M) at the last exact
+# check (+inf before the first).
+OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_MDOT_REF, OS_MMAX_REF = (
+    range(8))
+OS_SIZE = OS_MMAX_REF + 1
+
+
+def lower_triangular_ones(n: int) -> np.ndarray:
+    """X: the n×n lower-triangular matrix of ones (paper eq. 5 for n = 2; design.md §3.1)."""
+    return np.tril(np.ones((n, n)))
+
+
+class ObserverState:
+    """The NDO's compiled state for ``nv`` joints: buffers ``ov``, ``om``, ``os``.
+
+    Args:
+        nv: Number of joints.
+        dt: Control period h in [s].
+        eps: Observer gain ε in [kg·m²/s].
+        check_every: Evaluate ‖Ṁ‖₂ and λmax(M) every this many samples; 0 for never.
+    """
+
+    def __init__(self, nv: int, dt: float, eps: float, check_every: int):
+        self.nv = nv
+        self.ov = np.zeros((O_ROWS, nv))
+        self.om = np.zeros((OM_MATS, nv, nv))
+        self.os = np.zeros(OS_SIZE)
+        self._hepsX = dt * eps * lower_triangular_ones(nv)
+        self._dt, self._every = dt, check_every
+        self.reset()
+
+    @classmethod
+    def unused(cls, nv: int) -> ObserverState:
+        """Zero buffers for a step that runs without the NDO (the kernels never touch them)."""
+        state = cls.__new__(cls)
+        state.nv = nv
+        state.ov, state.om, state.os = (np.zeros((O_ROWS, nv)), np.zeros((OM_MATS, nv, nv)),
+                                        np.zeros(OS_SIZE))
+        return state
+
+    def reset(self) -> None:
+        """Forget the past in place: d̂ = 0, no previous sample, no sup seen yet."""
+        self.ov[:] = 0.0
+        self.om[:] = 0.0
+        self.om[OM_HEPSX] = self._hepsX
+        self.os[:] = 0.0
+        self.os[OS_DT] = self._dt
+        self.os[OS_EVERY] = self._every
+        self.os[OS_MDOT_REF] = self.os[OS_MMAX_REF] = np.inf  # no exact check yet
+
+    @property
+    def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ov, om, os): the observer's part of a kernel's arguments."""
+        return self.ov, self.om, self.os
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        """d̂ (nv,) in [N·m]: a view the update writes in place."""
+        return self.ov[O_DHAT]
+
+    @property
+    def mdot_sup(self) -> float:
+        """The largest ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ over the checked samples since reset."""
+        return float(self.os[OS_MDOT_SUP])
+
+    @property
+    def m_max_sup(self) -> float:
+        """The largest λmax(M) in [kg·m²] over the checked samples since reset."""
+        return float(self.os[OS_MMAX_SUP])
+
+
+class ControllerState:
+    """A controller's compiled state: buffers ``w``, ``wm``, ``cs`` and its observer's.
+
+    Args:
+        gains: Per-joint gains by name (``Gains.for_joints(nv)``): every key of
+            :data:`GAIN_ROWS`, each an (nv,) array.
+        dt: Control period h in [s].
+        nq: Configuration size.
+        nv: Number of joints (velocity size).
+        vector_space: Whether z1 = q − q_d (every joint a vector space).
+        sat: sat(s/ρ) switching (``True``) or sgn(s).
+        observer: The NDO's state when the NDO runs inside the step, else ``None``.
+    """
+
+    def __init__(self, gains: Mapping[str, np.ndarray], dt: float, nq: int, nv: int,
+                 vector_space: bool, *, sat: bool = False, observer: ObserverState | None = None):
+        self.nq, self.nv = nq, nv
+        self.w = np.zeros((W_ROWS, nv))
+        for name, row in GAIN_ROWS.items():
+            self.w[row] = gains[name]
+        self.wm = np.zeros((WM_MATS, nv, nv))
+        self.cs = np.zeros(CS_SIZE)
+        self.cs[CS_DT] = dt
+        self.cs[CS_NQ] = nq
+        self.cs[CS_VECTOR_SPACE] = vector_space
+        self.cs[CS_SAT] = sat
+        self.attach(observer)
+
+    def attach(self, observer: ObserverState | None) -> None:
+        """Run the step with this NDO state inside it, or (``None``) without an observer."""
+        self.observer = ObserverState.unused(self.nv) if observer is None else observer
+        self.cs[CS_OBSERVE] = observer is not None
+
+    def reset(self) -> None:
+        """Start a run: D̂ = 0, τ = 0, s = 0, no τ_{k−1} (the observer resets itself)."""
+        for row in (D_HAT, TAU, S):
+            self.w[row] = 0.0
+        self.cs[CS_HAS_TAU] = 0.0
+
+    @property
+    def args(self) -> tuple[np.ndarray, ...]:
+        """(w, wm, cs, ov, om, os): what a step kernel takes after q, …, M, C, G."""
+        return (self.w, self.wm, self.cs, *self.observer.args)
+
+    @property
+    def tau(self) -> np.ndarray:
+        """τ (nv,) in [N·m] of the last step: a view the step writes in place."""
+        return self.w[TAU]
+
+    @property
+    def s(self) -> np.ndarray:
+        """The sliding variable s (nv,) of the last step (a view)."""
+        return self.w[S]
+
+    @property
+    def z1(self) -> np.ndarray:
+        """z1 = q ⊖ q_d (nv,) of the last step (a view; the caller writes it on manifolds)."""
+        return self.w[Z1]
+
+    @property
+    def dz1(self) -> np.ndarray:
+        """ż1 = q̇ − q̇_d (nv,) of the last step (a view)."""
+        return self.w[DZ1]
+
+    @property
+    def D_hat(self) -> np.ndarray:
+        """The adaptive estimate D̂ (nv,) in [N·m] for the next step (a view)."""
+        return self.w[D_HAT]
+
+    @property
+    def M(self) -> np.ndarray:
+        """The symmetrised M (nv, nv) of the last step (a view)."""
+        return self.wm[M_SYM]
+
+    def check_sizes(self) -> None:
+        """Raise ValueError unless every buffer has the size the layout gives it.
+
+        A compiled step that received a smaller buffer would write past its end.
+        """
+        n = self.nv
+        sizes = (W_ROWS * n, WM_MATS * n * n, CS_SIZE, O_ROWS * n, OM_MATS * n * n, OS_SIZE)
+        for name, buffer, size in zip(("w", "wm", "cs", "ov", "om", "os"), self.args, sizes,
+                                      strict=True):
+            if (buffer.size != size or buffer.dtype != np.float64
+                    or not buffer.flags.c_contiguous):
+                raise ValueError(f"compiled state: {name} holds {buffer.size} {buffer.dtype} "
+                                 f"values, the layout needs {size} contiguous float64")

@@ -1,0 +1,137 @@
+"""Which code runs a controller's period, chosen once, and the step of each path.
+
+Three paths compute the same numbers (docs/design.md §8.1):
+
+- ``"native"``: one call into ``absmc._native`` per period, which runs Pinocchio's CRBA,
+  Coriolis matrix and gravity in C++ and then the law's numba kernel at its C address;
+- ``"bindings"``: Pinocchio's Python bindings for the three passes, then the same kernel;
+- ``"python"``: the controller's :meth:`~absmc.Controller.law` in Python, called with every
+  dynamics term; the path of a controller whose law or observer has no kernel.
+
+:func:`choose_path` is the one place that decides; the controllers only say whether their
+law and observer have kernels. :func:`compiled_run` builds the step of the two compiled
+paths.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from absmc.compiled import bridge
+
+if TYPE_CHECKING:  # type-only: the compiled core imports nothing above it at run time
+    from absmc.compiled.layout import ControllerState
+    from absmc.robot import Robot
+
+NATIVE, BINDINGS, PYTHON = "native", "bindings", "python"
+
+
+class SlowPathWarning(UserWarning):
+    """A controller's step runs on a slower path for a reason the user can change."""
+
+
+class StepPath(NamedTuple):
+    """The path a controller's step takes (docs/design.md §8.1)."""
+
+    #: ``"native"``, ``"bindings"`` or ``"python"``.
+    name: str
+    #: Why no faster path is taken; empty on ``"native"``.
+    reason: str
+
+    def __str__(self) -> str:
+        return self.name if not self.reason else f"{self.name} ({self.reason})"
+
+
+_warned: set[str] = set()
+
+
+def choose_path(robot: Robot, python_reason: str = "", *, fixable: bool = False) -> StepPath:
+    """The fastest path a controller's step can take on ``robot``.
+
+    Args:
+        robot: The controller's model.
+        python_reason: Why the step must run its law in Python (the law or the observer
+            has no kernel), or empty when both have one.
+        fixable: Whether the user can remove ``python_reason`` (then it is said once, as a
+            :class:`SlowPathWarning`).
+    """
+    if python_reason:
+        path = StepPath(PYTHON, python_reason)
+        if fixable:
+            _warn_once(f"the control step runs in Python, about 15× slower: {python_reason}")
+        return path
+    if robot.native_model() is not None:
+        return StepPath(NATIVE, "")
+    reason = bridge.unavailable_reason(robot.model)
+    if bridge.fixable(reason):
+        _warn_once(f"the control step calls Pinocchio's Python bindings, about 1.6× slower: "
+                   f"{reason}")
+    return StepPath(BINDINGS, reason)
+
+
+def _warn_once(message: str) -> None:
+    if message not in _warned:
+        _warned.add(message)
+        warnings.warn(message, SlowPathWarning, stacklevel=4)
+
+
+def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
+                 checked: Callable) -> Callable:
+    """``run(q, v, q_d, v_d, a_d) -> τ`` (a copy) on the ``native`` or ``bindings`` path.
+
+    τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
+    C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
+    which converts them or raises ShapeError / NonFiniteError, and the step runs once more.
+
+    Args:
+        path: :func:`choose_path`'s answer, ``native`` or ``bindings``.
+        robot: The controller's model.
+        kernel: The law's step kernel (``kernels.absmc_step`` or ``kernels.smc_step``).
+        state: The controller's compiled state.
+        checked: The controller's input check: the five inputs in, float arrays out.
+    """
+    from absmc.compiled import kernels
+
+    if path.name == NATIVE:
+        step = bridge.step(robot.native_model(), kernels.native_law(kernel),
+                           robot.is_vector_space, state)
+        tau, ok = state.tau, kernels.OK
+
+        def run(q, v, q_d, v_d, a_d):
+            if step(q, v, q_d, v_d, a_d) != ok:  # converted (or an error raised), once more
+                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)])
+            return tau.copy()
+        return run
+    return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked)
+
+
+def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
+                  checked: Callable) -> Callable:
+    """Pinocchio's bindings on this step's own data, then the kernel."""
+    m = robot.model
+    data = m.createData()  # the step's own: controllers sharing a robot may run in threads
+    M, C, G = data.M, data.C, data.g
+    w, wm, cs, ov, om, os = state.args
+    crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+    tau, z1, ok = state.tau, state.z1, kernels.OK
+    vector_space, difference = robot.is_vector_space, pin.difference
+
+    def run(q, v, q_d, v_d, a_d):
+        try:
+            if not vector_space:
+                z1[:] = difference(m, q_d, q)
+            crba(m, data, q)
+            coriolis(m, data, q, v)
+            gravity(m, data, q)
+            status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os)
+        except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
+            status = -1
+        if status != ok:  # once more with converted inputs (float vectors of the right
+            return run(*checked(q, v, q_d, v_d, a_d))  # sizes), or an error raised
+        return tau.copy()
+    return run

@@ -1,0 +1,88 @@
+"""The interface every plant implements: what the closed loop steps (docs/design.md §9)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class Plant(ABC):
+    """A simulated (or real) arm that the closed loop advances one control period at a time.
+
+    :func:`absmc.simulate` calls :meth:`reset` once, then per period reads the state
+    (:attr:`q`, :attr:`v`), asks the controller for τ and calls :meth:`advance` with it. A
+    plant applies its own limits: :attr:`tau_applied` is what it really applied over the
+    last period, and :attr:`saturated` says whether that differs from what was commanded.
+
+    Attributes:
+        dt: The control period h in [s] that :meth:`advance` covers.
+        joint_names: Names of the velocity coordinates (nv,), as the controller's model
+            names them.
+    """
+
+    dt: float
+    joint_names: tuple[str, ...]
+
+    @property
+    @abstractmethod
+    def nq(self) -> int:
+        """Size of a configuration vector q."""
+
+    @property
+    @abstractmethod
+    def nv(self) -> int:
+        """Size of a velocity vector q̇ (and of τ)."""
+
+    @property
+    @abstractmethod
+    def effort_limit(self) -> np.ndarray:
+        """Torques the plant can apply, (nv,) in [N·m] or [N]; ``inf`` where unlimited."""
+
+    @abstractmethod
+    def reset(self, q0: np.ndarray, v0: np.ndarray, *, periods: int | None = None) -> None:
+        """Start at (q0, q̇0) at t = 0.
+
+        Args:
+            q0: Configuration (nq,).
+            v0: Velocity (nv,).
+            periods: How many periods the run will take, when known (a plant may prepare
+                for them, e.g. sample a time-only disturbance ahead).
+        """
+
+    @abstractmethod
+    def advance(self, tau: np.ndarray) -> None:
+        """Hold the commanded τ (nv,) [N·m] over one period, after the plant's own limits.
+
+        Raises:
+            DivergenceError: The state became non-finite or left the plant's bounds.
+        """
+
+    @property
+    @abstractmethod
+    def q(self) -> np.ndarray:
+        """The configuration now (nq,), in the controller's coordinates."""
+
+    @property
+    @abstractmethod
+    def v(self) -> np.ndarray:
+        """The velocity q̇ now (nv,)."""
+
+    @property
+    @abstractmethod
+    def tau_applied(self) -> np.ndarray:
+        """The torque applied over the last period (nv,) in [N·m]."""
+
+    @property
+    def saturated(self) -> bool:
+        """Whether the last period's applied torque differs from the commanded one."""
+        return False
+
+    def saturate(self, tau: np.ndarray) -> np.ndarray:
+        """The torque the plant's limits let through for a commanded τ (nv,)."""
+        return tau
+
+    @property
+    def disturbance(self) -> np.ndarray | None:
+        """The disturbance acting at the present sample (nv,) in [N·m], or ``None``."""
+        return None

@@ -1,0 +1,106 @@
+"""The module map of docs/design.md §10 holds: imports run downward, the layout lives once.
+
+Every ``import absmc...`` in the package, at module level or inside a function (type-only
+imports under ``if TYPE_CHECKING:`` excepted), goes to a module of the same or a lower
+floor.
+"""
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "absmc"
+
+#: Floors of the package, bottom first: a module imports from its own floor or below.
+FLOORS = [
+    ("absmc.errors", "absmc.compiled", "absmc._native"),
+    ("absmc.urdf", "absmc.joints", "absmc.robot", "absmc.gains", "absmc.references",
+     "absmc.disturbances", "absmc.sensors"),
+    ("absmc.observers", "absmc.forcing"),
+    ("absmc.controllers", "absmc.plants"),
+    ("absmc.simulate", "absmc.metrics"),
+    ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native"),
+    ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info"),
+    ("absmc.cli", "absmc"),
+]
+
+
+def floor(module: str) -> int:
+    best = None
+    for level, prefixes in enumerate(FLOORS):
+        for prefix in prefixes:
+            if module == prefix or module.startswith(prefix + "."):
+                if best is None or len(prefix) > best[1]:
+                    best = (level, len(prefix))
+    assert best is not None, f"{module} is on no floor of the module map"
+    return best[0]
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def runtime_imports(path: Path):
+    """(line, imported module) of every absmc import outside ``if TYPE_CHECKING:``."""
+    tree = ast.parse(path.read_text())
+    type_only = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            type_only.update(id(n) for n in ast.walk(node))
+    for node in ast.walk(tree):
+        if id(node) in type_only:
+            continue
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module == "absmc":  # from absmc import x: x may be a submodule
+                for alias in node.names:
+                    yield node.lineno, f"absmc.{alias.name}"
+            elif node.module.startswith("absmc."):
+                yield node.lineno, node.module
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("absmc"):
+                    yield node.lineno, alias.name
+
+
+MODULES = sorted(p for p in PACKAGE.rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_run_downward(path):
+    me = module_name(path)
+    upward = [f"line {line}: {target}" for line, target in runtime_imports(path)
+              if floor(target) > floor(me)]
+    assert not upward, f"{me} (floor {floor(me)}) imports from above: {upward}"
+
+
+def test_the_floor_check_can_fail():
+    assert floor("absmc.compiled.kernels") < floor("absmc.controllers.base")
+    assert floor("absmc.cli") > floor("absmc.simulate")
+
+
+def test_the_compiled_core_imports_no_layer_above_it():
+    for path in (PACKAGE / "compiled").glob("*.py"):
+        for line, target in runtime_imports(path):
+            assert target.startswith(("absmc.compiled", "absmc.errors", "absmc._native")), (
+                f"{path.name}:{line} imports {target}")
+
+
+LAYOUT_NAMES = ("W_ROWS", "CS_SIZE", "O_ROWS", "OM_MATS", "OS_SIZE", "WM_MATS", "D_HAT",
+                "O_DHAT", "OS_DT", "CS_DT")
+
+
+def test_the_buffer_layout_is_defined_once():
+    """Only layout.py assigns the layout's constants; only it and the kernels index by them."""
+    assign = re.compile(r"^\s*(?:[A-Z_0-9]+\s*,\s*)*({})\b[^=\n]*=(?!=)".format(
+        "|".join(LAYOUT_NAMES)), re.M)
+    owners = [p.name for p in MODULES if assign.search(p.read_text())]
+    assert owners == ["layout.py"]
+    cpp = (PACKAGE / "_native.cpp").read_text()
+    assert not [name for name in LAYOUT_NAMES if name in cpp]
+    assert "N_STATE" not in cpp  # the C++ step takes the buffers it is given
