@@ -23,6 +23,9 @@ LABELS = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
 #: Figures show at most this many joints (the rest are in run.npz).
 MAX_JOINTS_SHOWN = 8
 
+#: At most this many joints side by side; more wrap onto further rows.
+GRID_COLUMNS = 3
+
 
 def first_joints(results: dict[str, SimulationResult], n: int) -> dict[str, SimulationResult]:
     """The results restricted to their first n velocity coordinates, for plotting."""
@@ -55,14 +58,51 @@ def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
+def joint_axes(plt, nv: int, panels: int, height: float, title: str, **subplots_kw):
+    """A titled figure with one block of stacked axes per joint, the blocks in a grid.
+
+    Up to :data:`GRID_COLUMNS` joints sit side by side in one row of blocks (the layout
+    of the paper's figures); more wrap onto rows = ceil(nv / GRID_COLUMNS) rows of
+    blocks, the unused places hidden. Every axes is 5 in wide.
+
+    Args:
+        plt: matplotlib.pyplot.
+        nv: Number of joints.
+        panels: Axes per joint, stacked top to bottom.
+        height: Height of one row of blocks [in].
+        title: The figure's title.
+        **subplots_kw: Passed on to ``plt.subplots`` (e.g. ``sharex``).
+
+    Returns:
+        The figure and, per joint j, the list of its ``panels`` axes: ``blocks[j][i]``
+        is joint j's panel i.
+    """
+    cols = min(nv, GRID_COLUMNS)
+    rows = -(-nv // cols)
+    fig, axes = plt.subplots(rows * panels, cols, figsize=(5 * cols, height * rows),
+                             squeeze=False, **subplots_kw)
+    blocks = [[axes[j // cols * panels + i, j % cols] for i in range(panels)]
+              for j in range(rows * cols)]
+    for block in blocks[nv:]:
+        for ax in block:
+            ax.set_visible(False)
+    if rows == 1:
+        fig.suptitle(title)
+    else:  # the default y (0.98 of the height) would sink into the top panels
+        fig.suptitle(title, y=1 - 0.1 / (height * rows))
+        for block in blocks[:nv]:  # shared x leaves tick labels on the bottom row only
+            block[-1].xaxis.set_tick_params(labelbottom=True)
+    return fig, blocks[:nv]
+
+
 def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
     """Fig. 2: joint angles and velocities against the reference, every method."""
     plt = pyplot()
     first = next(iter(results.values()))
     nv = first.v.shape[1]
-    fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 6.5), sharex=True, squeeze=False)
-    for j in range(nv):
-        ax_q, ax_v = axes[0, j], axes[1, j]
+    fig, blocks = joint_axes(plt, nv, 2, 6.5, "Tracking of the reference (cf. paper Fig. 2)",
+                             sharex=True)
+    for j, (ax_q, ax_v) in enumerate(blocks):
         ax_q.plot(first.t, first.q_ref[:, j], "k--", lw=1.2, label="reference")
         ax_v.plot(first.t, first.v_ref[:, j], "k--", lw=1.2, label="reference")
         for name, res in results.items():
@@ -72,8 +112,7 @@ def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
         ax_v.set_ylabel(f"dq{j + 1}/dt [rad/s]")
         ax_v.set_xlabel("t [s]")
         ax_q.set_title(f"joint {j + 1} ({first.joint_names[j]})")
-    axes[0, 0].legend(fontsize=8, loc="upper right")
-    fig.suptitle("Tracking of the reference (cf. paper Fig. 2)")
+    blocks[0][0].legend(fontsize=8, loc="upper right")
     return save_figure(fig, path)
 
 
@@ -83,9 +122,8 @@ def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, p
     plt = pyplot()
     first = next(iter(results.values()))
     nv = first.v.shape[1]
-    fig, axes = plt.subplots(1, nv, figsize=(5 * nv, 3.5), squeeze=False)
-    for j in range(nv):
-        ax = axes[0, j]
+    fig, blocks = joint_axes(plt, nv, 1, 3.5, "Position error")
+    for j, (ax,) in enumerate(blocks):
         for name, res in results.items():
             ax.semilogy(res.t, np.abs(res.z1[:, j]) + 1e-12, color=COLOURS.get(name), lw=0.8,
                         label=_label(name))
@@ -93,8 +131,7 @@ def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, p
         ax.set_ylim(1e-7, 1)
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"|z1| joint {j + 1} [rad]")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Position error")
+    blocks[0][0].legend(fontsize=8)
     return save_figure(fig, path)
 
 
@@ -103,18 +140,17 @@ def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
     plt = pyplot()
     names = list(results)
     nv = results[names[0]].v.shape[1]
-    fig, axes = plt.subplots(len(names), nv, figsize=(5 * nv, 2.4 * len(names)), sharex=True,
-                             squeeze=False)
+    fig, blocks = joint_axes(plt, nv, len(names), 2.4 * len(names),
+                             "Control torques (cf. paper Fig. 3)", sharex=True)
     for i, name in enumerate(names):
         res = results[name]
         for j in range(nv):
-            ax = axes[i, j]
+            ax = blocks[j][i]
             ax.plot(res.t, res.tau[:, j], color=COLOURS.get(name), lw=0.5)
             ax.set_ylabel(f"τ{j + 1} [N·m]")
             ax.set_title(f"{_label(name)}, joint {j + 1}", fontsize=9)
-    for j in range(nv):
-        axes[-1, j].set_xlabel("t [s]")
-    fig.suptitle("Control torques (cf. paper Fig. 3)")
+    for block in blocks:
+        block[-1].set_xlabel("t [s]")
     return save_figure(fig, path)
 
 
@@ -122,9 +158,10 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
     """Fig. 4: the true disturbance d and the observer's estimate d̂, per joint."""
     plt = pyplot()
     nv = result.v.shape[1]
-    fig, axes = plt.subplots(2, nv, figsize=(5 * nv, 5.5), sharex=True, squeeze=False)
-    for j in range(nv):
-        ax, ax_e = axes[0, j], axes[1, j]
+    fig, blocks = joint_axes(
+        plt, nv, 2, 5.5,
+        f"Disturbance and its estimate, {result.controller} (cf. paper Fig. 4)", sharex=True)
+    for j, (ax, ax_e) in enumerate(blocks):
         ax.plot(result.t, result.observed_d[:, j], "k", lw=1.2, label="true d")
         ax.plot(result.t, result.d_hat[:, j], color=COLOURS.get(result.controller, "tab:blue"),
                 lw=1, ls="--", label="estimate d̂")
@@ -134,8 +171,7 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
                   lw=0.8)
         ax_e.set_ylabel(f"d{j + 1} − d̂{j + 1} [N·m]")
         ax_e.set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"Disturbance and its estimate, {result.controller} (cf. paper Fig. 4)")
+    blocks[0][0].legend(fontsize=8)
     return save_figure(fig, path)
 
 

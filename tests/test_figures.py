@@ -1,0 +1,130 @@
+"""absmc.figures: one column per joint up to three joints, a grid of joint blocks beyond."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from absmc import figures
+from absmc.simulate import SimulationResult
+
+PIL_Image = pytest.importorskip("PIL.Image")
+
+DPI = 110  # figures.save_figure's dpi
+PANEL_WIDTH = 5  # inches per joint column
+CONTROLLERS = ("smc", "ndo_absmc")
+
+
+def fake_result(controller: str, nv: int, seed: int, n: int = 200) -> SimulationResult:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+
+    def series():
+        return rng.standard_normal((n, nv))
+
+    return SimulationResult(
+        controller=controller, robot="fake", joint_names=tuple(f"j{k}" for k in range(nv)),
+        dt=1e-3, t=t, q=series(), v=series(), q_ref=series(), v_ref=series(),
+        a_ref=series(), z1=series() * 1e-2, tau=series(), tau_applied=series(), d=series(),
+        d_hat=series(), D_hat=series())
+
+
+def fake_results(nv: int) -> dict[str, SimulationResult]:
+    return {name: fake_result(name, nv, seed) for seed, name in enumerate(CONTROLLERS)}
+
+
+def draw_all(results, out):
+    nv = next(iter(results.values())).v.shape[1]
+    return {
+        "tracking": figures.tracking_figure(results, out / "tracking.png"),
+        "errors": figures.error_figure(results, np.full(nv, 1e-3), out / "errors.png"),
+        "torques": figures.torque_figure(results, out / "torques.png"),
+        "observer": figures.observer_figure(results["ndo_absmc"], out / "observer.png"),
+    }
+
+
+def png_size(path) -> tuple[int, int]:
+    with PIL_Image.open(path) as im:
+        assert im.format == "PNG"
+        return im.size
+
+
+#: Height [in] of one row of joint blocks, per figure (as in absmc.figures).
+BLOCK_HEIGHT = {"tracking": 6.5, "errors": 3.5, "torques": 2.4 * len(CONTROLLERS),
+                "observer": 5.5}
+
+
+@pytest.mark.parametrize("nv", [1, 2, 3])
+def test_up_to_three_joints_keep_one_column_per_joint(tmp_path, nv):
+    for kind, path in draw_all(fake_results(nv), tmp_path).items():
+        assert path.is_file()
+        width, height = png_size(path)
+        assert width == pytest.approx(PANEL_WIDTH * nv * DPI, abs=1), kind
+        assert height == pytest.approx(BLOCK_HEIGHT[kind] * DPI, abs=1), kind
+
+
+@pytest.mark.parametrize("nv", [4, 6, 7])
+def test_more_joints_wrap_onto_a_grid_of_three_columns(tmp_path, nv):
+    rows = math.ceil(nv / figures.GRID_COLUMNS)
+    for kind, path in draw_all(fake_results(nv), tmp_path).items():
+        assert path.is_file()
+        width, height = png_size(path)
+        assert width == pytest.approx(PANEL_WIDTH * figures.GRID_COLUMNS * DPI, abs=1), kind
+        assert height == pytest.approx(BLOCK_HEIGHT[kind] * rows * DPI, abs=1), kind
+        assert width / height <= 3, kind
+
+
+def test_six_joint_errors_and_torques_are_not_one_long_row(tmp_path):
+    # The issue: 3300 x 385 px for six joints.
+    for path in list(draw_all(fake_results(6), tmp_path).values()):
+        width, height = png_size(path)
+        assert width <= 3 * PANEL_WIDTH * DPI + 1
+        assert width / height <= 3
+
+
+def test_joint_axes_maps_each_joint_to_its_block_and_hides_the_rest():
+    plt = figures.pyplot()
+    fig, blocks = figures.joint_axes(plt, 7, 2, 5.0, "seven joints", sharex=True)
+    try:
+        assert len(blocks) == 7 and all(len(b) == 2 for b in blocks)
+        shown = {id(ax) for block in blocks for ax in block}
+        assert len(shown) == 14
+        assert all(ax.get_visible() == (id(ax) in shown) for ax in fig.axes)
+        assert len(fig.axes) == 3 * 3 * 2
+        # joint 4 (index 3) starts the second row of blocks, under joint 1
+        top, bottom = blocks[3]
+        assert top.get_subplotspec().rowspan.start == 2
+        assert bottom.get_subplotspec().rowspan.start == 3
+        assert top.get_subplotspec().colspan.start == 0
+        assert blocks[6][0].get_subplotspec().rowspan.start == 4
+        assert tuple(fig.get_size_inches()) == (15, 15)
+    finally:
+        plt.close(fig)
+
+
+def test_shown_joints_are_capped(tmp_path):
+    nv = figures.MAX_JOINTS_SHOWN + 2
+    shown = figures.first_joints(fake_results(nv), figures.MAX_JOINTS_SHOWN)
+    assert all(r.v.shape[1] == figures.MAX_JOINTS_SHOWN for r in shown.values())
+    rows = math.ceil(figures.MAX_JOINTS_SHOWN / figures.GRID_COLUMNS)
+    path = figures.torque_figure(shown, tmp_path / "torques.png")
+    assert png_size(path)[1] == pytest.approx(BLOCK_HEIGHT["torques"] * rows * DPI, abs=1)
+
+
+@pytest.mark.parametrize("nv", [2, 6, 7])
+def test_title_clears_the_top_panels(nv):
+    plt = figures.pyplot()
+    fig, blocks = figures.joint_axes(plt, nv, 4, 9.6, "Control torques", sharex=True)
+    try:
+        for j, block in enumerate(blocks):
+            block[0].set_title(f"joint {j + 1}", fontsize=9)
+        fig.tight_layout()
+        renderer = fig.canvas.get_renderer()
+        (title,) = fig.texts
+        title_bottom = title.get_window_extent(renderer).y0
+        tops = [b[0].get_tightbbox(renderer).y1 for b in blocks]
+        assert title_bottom >= max(tops)
+    finally:
+        plt.close(fig)
