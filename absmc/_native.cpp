@@ -70,6 +70,14 @@ class Buffer {
       return false;
     }
     held_ = true;
+    return check(n, code);
+  }
+
+  // As take, for a one-dimensional vector of ``n`` float64 (an (n, 1) array is refused).
+  bool take_vector(PyObject* obj, Py_ssize_t n) { return take(obj, n) && view_.ndim == 1; }
+
+ private:
+  bool check(Py_ssize_t n, char code) {
     const char* f = view_.format;
     if (f != nullptr && (f[0] == '<' || f[0] == '=' || f[0] == '@')) ++f;
     bool is_long = code == 'q' && f != nullptr && (f[0] == 'l' || f[0] == 'q') && f[1] == 0;
@@ -79,6 +87,7 @@ class Buffer {
     return ok;
   }
 
+ public:
   double* doubles() const { return static_cast<double*>(view_.buf); }
   const std::int64_t* longs() const { return static_cast<const std::int64_t*>(view_.buf); }
 
@@ -352,8 +361,9 @@ PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
   pin::Data& d = *self->data;
   const Py_ssize_t nq = m.nq, nv = m.nv;
   Buffer q, v, q_d, v_d, a_d;
-  if (!q.take(args[0], nq) || !v.take(args[1], nv) || !q_d.take(args[2], nq) ||
-      !v_d.take(args[3], nv) || !a_d.take(args[4], nv))
+  if (!q.take_vector(args[0], nq) || !v.take_vector(args[1], nv) ||
+      !q_d.take_vector(args[2], nq) || !v_d.take_vector(args[3], nv) ||
+      !a_d.take_vector(args[4], nv))
     return PyLong_FromLong(-1);
   const Eigen::Map<const Eigen::VectorXd> qm(q.doubles(), nq), vm(v.doubles(), nv);
   if (!self->vector_space) {
@@ -468,8 +478,9 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
   Buffer q_b, v_b, tau_b, first_b, time_b, k_b;
   const bool forced = args[6] != Py_None, has_first = args[4] != Py_None,
              has_time = args[5] != Py_None;
-  if (!q_b.take(args[0], nq) || !v_b.take(args[1], n) || !tau_b.take(args[2], n) ||
-      (forced && !k_b.take(args[6], n)) || (has_first && !first_b.take(args[4], n)) ||
+  if (!q_b.take_vector(args[0], nq) || !v_b.take_vector(args[1], n) ||
+      !tau_b.take_vector(args[2], n) || (forced && !k_b.take_vector(args[6], n)) ||
+      (has_first && !first_b.take_vector(args[4], n)) ||
       (has_time && !time_b.take(args[5], 3 * n)))
     Py_RETURN_NONE;
   using Vec = Eigen::Map<const Eigen::VectorXd>;

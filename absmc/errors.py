@@ -40,6 +40,23 @@ class NonFiniteError(AbsmcError, ValueError):
     """A state, reference, gain or torque holds NaN or infinity."""
 
 
+class NonFiniteTorqueError(NonFiniteError):
+    """A control step's torque (or estimate) is not finite; the controller is as it was.
+
+    Raised instead of returning the torque: the controller's state is the one before the
+    call, so the next call with a sane measurement goes on as if this one never happened.
+
+    Attributes:
+        joint: The first joint whose result is not finite.
+    """
+
+    def __init__(self, joint: str, controller: str):
+        self.joint = joint
+        super().__init__(f"{controller}: the control step's result for joint {joint!r} is not "
+                         "finite at this measurement (an overflow: is the measured state "
+                         "physical?); the controller's state is as it was before the call")
+
+
 class GainsError(AbsmcError, ValueError):
     """Controller or observer gains break a condition of the design (docs/design.md §2, §3)."""
 

@@ -99,7 +99,11 @@ class Forcing:
         stage_times = np.stack([t_i, t_i + 0.5 * hs, t_i + hs], axis=2).ravel()
         d = np.zeros((stage_times.size, nv))
         for term in self.timed:
-            part = np.asarray(term.sample(stage_times, nv), dtype=float)
+            try:
+                part = np.asarray(term.sample(stage_times, nv), dtype=float)
+            except ValueError as exc:  # e.g. per-joint values of another length
+                raise ShapeError(f"{type(term).__name__} cannot give the robot's nv={nv} "
+                                 f"values per sample: {exc}") from None
             if part.shape != d.shape:
                 raise ShapeError(f"{type(term).__name__}.sample returned shape {part.shape}, "
                                  f"expected {d.shape}")

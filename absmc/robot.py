@@ -519,6 +519,11 @@ def _check_inertia(robot: Robot) -> None:
 
 
 def _check_vector(x, n: int, what: str, size_name: str, robot: Robot) -> np.ndarray:
+    """``x`` as a float vector of n real numbers (not booleans, not complex), or an error."""
+    kind = np.asarray(x).dtype.kind if isinstance(x, (np.ndarray, list, tuple)) else "f"
+    if kind not in "fiu":  # complex would lose its imaginary part, booleans mean nothing here
+        raise ShapeError(f"{what} must be a vector of {n} real numbers, got "
+                         f"{np.asarray(x).dtype} values")
     try:
         arr = np.asarray(x, dtype=float)
     except (TypeError, ValueError):

@@ -17,7 +17,7 @@ import numpy as np
 
 from absmc.controllers.base import Controller
 from absmc.disturbances import Disturbance
-from absmc.errors import ConfigurationError, DivergenceError, ShapeError
+from absmc.errors import ConfigurationError, DivergenceError, NonFiniteTorqueError, ShapeError
 from absmc.plants import PinocchioPlant, Plant
 from absmc.references import Reference
 from absmc.robot import Robot
@@ -99,6 +99,11 @@ class SimulationResult:
         return out
 
 
+#: Largest result :func:`simulate` records [bytes] (a 10-minute 6-joint run at 1 kHz takes
+#: about 0.3 GiB).
+MAX_RECORD_BYTES = 8 * 2**30
+
+
 def simulate(
     controller: Controller,
     reference: Reference,
@@ -159,6 +164,12 @@ def simulate(
 
     n_steps = int(round(duration / h))
     rows = n_steps + 1
+    record = rows * 8 * (2 * model.nq + 10 * model.nv + 1)  # the result's arrays [bytes]
+    if record > MAX_RECORD_BYTES:
+        raise ConfigurationError(
+            f"duration = {duration:g} s at dt = {h:g} s is {rows:.3g} samples: the result would "
+            f"take {record / 2**30:.3g} GiB (limit {MAX_RECORD_BYTES / 2**30:g} GiB); shorten "
+            "the run or lengthen dt")
     t_rec = h * np.arange(rows)
     rec = {name: np.empty((rows, n)) for name, n in (
         ("q", model.nq), ("v", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
@@ -187,10 +198,13 @@ def simulate(
     samples = zip(t_rec.tolist(), rec["q_ref"], rec["v_ref"], rec["a_ref"], strict=True)
     for k, (t, q_d, v_d, a_d) in enumerate(samples):
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
-        if stream is None:
-            tau = controller(q, v, q_d, v_d, a_d)
-        else:
-            tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
+        try:
+            if stream is None:
+                tau = controller(q, v, q_d, v_d, a_d)
+            else:
+                tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
+        except NonFiniteTorqueError as exc:
+            raise DivergenceError(t, exc.joint, "controller torque is not finite") from None
         tau = np.asarray(tau, dtype=float)  # a user controller's τ may be of another type
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):

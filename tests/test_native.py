@@ -168,7 +168,7 @@ def test_step_refuses_state_buffers_of_the_wrong_size():
     address = kernels.native_law(kernels.absmc_step)
     state = ControllerState(gains, 1e-3, 6, 6, True)
     state.w = state.w[:-1]
-    with pytest.raises(ValueError, match="w holds 78 float64 values"):
+    with pytest.raises(ValueError, match=r"w holds \d+ float64 values, the layout needs"):
         bridge.step(robot.native_model(), address, True, state)
     with pytest.raises(ValueError, match="nv = 2"):
         bridge.step(robot.native_model(), address, True, ControllerState(

@@ -35,6 +35,7 @@ from absmc.compiled.layout import (
     CS_SIZE,
     CS_VECTOR_SPACE,
     D_HAT,
+    D_NEW,
     DELTA,
     DZ1,
     ETA,
@@ -42,8 +43,10 @@ from absmc.compiled.layout import (
     K1,
     M_SYM,
     NLE,
+    O_BNEW,
     O_BPREV,
     O_DHAT,
+    O_DNEW,
     O_P,
     O_PIV,
     O_PPREV,
@@ -68,7 +71,9 @@ from absmc.compiled.layout import (
     OS_MMAX_SUP,
     OS_SIZE,
     RHO,
+    S_NEW,
     TAU,
+    TAU_NEW,
     TMP,
     W_ROWS,
     WM_MATS,
@@ -77,8 +82,9 @@ from absmc.compiled.layout import (
     U,
 )
 
-#: Status codes of the step kernels.
-OK, BAD_INPUT = 0, 1
+#: Status codes of the step kernels: done; an input of the wrong size or not finite; a
+#: result that is not finite (both leave the state untouched).
+OK, BAD_INPUT, NONFINITE = 0, 1, 2
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -301,17 +307,17 @@ def _eig_checks(M, C, om, os):
 
 
 @nb.njit(**_JIT)
-def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
-    """One NDO update (docs/design.md §3.3, momentum form); d̂_k lands in ``ov[O_DHAT]``.
+def _ndo_estimate(v, M, C, G, tau_prev, has_tau, ov, om, os):
+    """This sample's NDO estimate, not yet committed (docs/design.md §3.3, momentum form).
 
     p_k = M_k q̇_k; y = (p_k − p_{k−1})/h − τ_{k−1} − β_{k−1}; with r = y − d̂,
-    d̂ += K_{k−1} r = r − M_{k−1} (M_{k−1} + hεX)⁻¹ r; then β_k = C_kᵀ q̇_k − G_k, the LU
-    factors of M_k + hεX and M_k are kept for the next sample; ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and
-    λmax(M) every ``os[OS_EVERY]`` samples.
+    d̂_k = d̂ + K_{k−1} r = d̂ + r − M_{k−1} (M_{k−1} + hεX)⁻¹ r into ``ov[O_DNEW]``, and
+    β_k = C_kᵀ q̇_k − G_k into ``ov[O_BNEW]``; only scratch rows are written. Returns whether
+    they are finite.
     """
     n = v.shape[0]
     dt = os[OS_DT]
-    d_hat, p, r, x = ov[O_DHAT], ov[O_P], ov[O_R], ov[O_X]
+    d_hat, p, r, x, d_new = ov[O_DHAT], ov[O_P], ov[O_R], ov[O_X], ov[O_DNEW]
     _matvec(M, v, p)
     if os[OS_HAS_PREV] != 0.0 and has_tau:
         p_prev, beta_prev = ov[O_PPREV], ov[O_BPREV]
@@ -324,16 +330,37 @@ def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
             acc = 0.0
             for j in range(n):
                 acc += M_prev[i, j] * x[j]
-            d_hat[i] = d_hat[i] + (r[i] - acc)
-    LU, M_prev, hepsX = om[OM_LU], om[OM_MPREV], om[OM_HEPSX]
+            d_new[i] = d_hat[i] + (r[i] - acc)
+    else:
+        for i in range(n):
+            d_new[i] = d_hat[i]
+    beta = ov[O_BNEW]
+    ok = True
     for i in range(n):
-        ov[O_PPREV, i] = p[i]
         acc = 0.0
         for j in range(n):
             acc += C[j, i] * v[j]
+        beta[i] = acc - G[i]
+        ok = ok and math.isfinite(beta[i]) and math.isfinite(d_new[i]) and math.isfinite(p[i])
+    return ok
+
+
+@nb.njit(**_JIT)
+def _ndo_commit(M, C, ov, om, os):
+    """Commit :func:`_ndo_estimate`'s d̂_k, and keep this sample for the next.
+
+    p_k, β_k, M_k and the LU factors of M_k + hεX are kept; ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and λmax(M)
+    are checked every ``os[OS_EVERY]`` samples.
+    """
+    n = M.shape[0]
+    LU, M_prev, hepsX = om[OM_LU], om[OM_MPREV], om[OM_HEPSX]
+    for i in range(n):
+        ov[O_DHAT, i] = ov[O_DNEW, i]
+        ov[O_PPREV, i] = ov[O_P, i]
+        ov[O_BPREV, i] = ov[O_BNEW, i]
+        for j in range(n):
             M_prev[i, j] = M[i, j]
             LU[i, j] = M[i, j] + hepsX[i, j]
-        ov[O_BPREV, i] = acc - G[i]
     _lu_factor(LU, ov[O_PIV])
     every = int(os[OS_EVERY])
     count = int(os[OS_COUNT])
@@ -345,8 +372,13 @@ def _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
 
 @nb.njit(**_JIT)
 def ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os):
-    """:func:`_ndo_update` for a standalone observer; returns d̂_k (a view of ``ov``)."""
-    _ndo_update(v, M, C, G, tau_prev, has_tau, ov, om, os)
+    """One NDO update for a standalone observer: d̂_k (a view of ``ov``), or ``None``.
+
+    ``None``, leaving the observer as it was, when the sample's estimate is not finite.
+    """
+    if not _ndo_estimate(v, M, C, G, tau_prev, has_tau, ov, om, os):
+        return None
+    _ndo_commit(M, C, ov, om, os)
     return ov[O_DHAT]
 
 
@@ -367,16 +399,26 @@ def _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
 
 
 @nb.njit(**_JIT)
+def _all_finite(x):
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@nb.njit(**_JIT)
 def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     """The law of docs/design.md §2 (z1, ż1 in ``w``, M in ``wm``): τ into ``w[TAU]``, D̂ advanced.
 
     τ = C q̇ + G − D̂ + M u (− d̂ with the NDO when ``cs[CS_OBSERVE]``), then
-    D̂ += h η M⁻¹ s (forward Euler of dD̂/dt = η M⁻ᵀ s; M = Mᵀ).
+    D̂ += h η M⁻¹ s (forward Euler of dD̂/dt = η M⁻ᵀ s; M = Mᵀ). Everything is computed into
+    scratch rows first and committed only when τ, D̂ (and the NDO's estimate) are finite;
+    returns whether it was.
     """
     n = w.shape[1]
     M = wm[M_SYM]
     sat, observe = cs[CS_SAT] != 0.0, cs[CS_OBSERVE] != 0.0
-    z1, dz1, u, s = w[Z1], w[DZ1], w[U], w[S]
+    z1, dz1, u, s = w[Z1], w[DZ1], w[U], w[S_NEW]
     for i in range(n):
         c1, k1, gamma = w[C1, i], w[K1, i], w[GAMMA, i]
         z2 = dz1[i] + c1 * z1[i]
@@ -387,39 +429,59 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
             sigma = np.sign(s[i])
         u[i] = (-k1 * (z2 - c1 * z1[i]) + a_d[i] - c1 * dz1[i] - gamma * s[i]
                 - w[DELTA, i] * gamma * sigma)
-    nle, mu, tau = w[NLE], w[TMP], w[TAU]
+    nle, mu, tau = w[NLE], w[TMP], w[TAU_NEW]
     _matvec(C, v, nle)
     _matvec(M, u, mu)
-    if observe:  # uses τ_{k−1}, still in w[TAU]
-        _ndo_update(v, M, C, G, tau, cs[CS_HAS_TAU] != 0.0, ov, om, os)
+    ok = True
+    if observe:  # uses τ_{k−1}, in w[TAU]
+        ok = _ndo_estimate(v, M, C, G, w[TAU], cs[CS_HAS_TAU] != 0.0, ov, om, os)
     for i in range(n):
         tau[i] = (nle[i] + G[i]) - w[D_HAT, i] + mu[i]
         if observe:
-            tau[i] = tau[i] - ov[O_DHAT, i]
+            tau[i] = tau[i] - ov[O_DNEW, i]
     x = w[TMP]
     _cholesky_solve(M, wm[CHOL], s, x)
     dt = cs[CS_DT]
+    D_new = w[D_NEW]
     for i in range(n):
-        w[D_HAT, i] = w[D_HAT, i] + dt * w[ETA, i] * x[i]
+        D_new[i] = w[D_HAT, i] + dt * w[ETA, i] * x[i]
+    if not (ok and _all_finite(tau) and _all_finite(D_new)):
+        return False
+    for i in range(n):
+        w[TAU, i] = tau[i]
+        w[S, i] = s[i]
+        w[D_HAT, i] = D_new[i]
+    if observe:
+        _ndo_commit(M, C, ov, om, os)
     cs[CS_HAS_TAU] = 1.0
+    return True
 
 
 @nb.njit(**_JIT)
 def _smc_law(v, a_d, C, G, w, wm, cs):
-    """The SMC of docs/design.md §4: τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G into ``w[TAU]``."""
+    """The SMC of docs/design.md §4: τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G into ``w[TAU]``.
+
+    Committed only when τ is finite; returns whether it was.
+    """
     n = w.shape[1]
     M = wm[M_SYM]
-    z1, dz1, s, u = w[Z1], w[DZ1], w[S], w[U]
+    z1, dz1, s, u = w[Z1], w[DZ1], w[S_NEW], w[U]
     for i in range(n):
         lam = w[C1, i] + w[K1, i]
         s[i] = dz1[i] + lam * z1[i]
         u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * np.sign(s[i])
-    nle, mu, tau = w[NLE], w[TMP], w[TAU]
+    nle, mu, tau = w[NLE], w[TMP], w[TAU_NEW]
     _matvec(C, v, nle)
     _matvec(M, u, mu)
     for i in range(n):
         tau[i] = mu[i] + (nle[i] + G[i])
+    if not _all_finite(tau):
+        return False
+    for i in range(n):
+        w[TAU, i] = tau[i]
+        w[S, i] = s[i]
     cs[CS_HAS_TAU] = 1.0
+    return True
 
 
 # The step kernels have fixed signatures (:func:`_fixed`): an input of another dtype or rank
@@ -430,36 +492,35 @@ _STEP_SIG = nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3
 def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
-    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
-    return OK
+    return OK if _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os) else NONFINITE
 
 
 @_fixed(_STEP_SIG)
 def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     """One whole adaptive backstepping SMC period from the measured state and reference.
 
-    Returns BAD_INPUT, touching no state, when an input has the wrong size or is not finite.
+    Returns BAD_INPUT when an input has the wrong size or is not finite, NONFINITE when the
+    result is not (an overflow), in both cases leaving the controller's state untouched.
     """
     return _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os)
 
 
 @nb.njit(**_JIT)
 def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
-    """:func:`_absmc_law` alone, for a subclass that calls the law with its own terms."""
-    _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    """:func:`_absmc_law` alone, for the python path; returns whether it committed."""
+    return _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
 
 
 @nb.njit(**_JIT)
 def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
-    _smc_law(v, a_d, C, G, w, wm, cs)
-    return OK
+    return OK if _smc_law(v, a_d, C, G, w, wm, cs) else NONFINITE
 
 
 @_fixed(_STEP_SIG)
 def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
-    """One whole conventional SMC period; BAD_INPUT as :func:`absmc_step`.
+    """One whole conventional SMC period; BAD_INPUT and NONFINITE as :func:`absmc_step`.
 
     Takes (and ignores) the observer buffers, so that every step kernel has one signature.
     """
@@ -468,8 +529,8 @@ def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
 
 @nb.njit(**_JIT)
 def smc_law(v, a_d, C, G, w, wm, cs):
-    """:func:`_smc_law` alone, for a subclass that calls the law with its own terms."""
-    _smc_law(v, a_d, C, G, w, wm, cs)
+    """:func:`_smc_law` alone, for the python path; returns whether it committed."""
+    return _smc_law(v, a_d, C, G, w, wm, cs)
 
 
 # ---------------------------------------------------------------------------- C entry points

@@ -23,9 +23,11 @@ import numpy as np
 
 # Controller work rows ``w`` (W_ROWS, nv): the gains, D̂, τ of the last step, the sliding
 # variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
-# C q̇).
-C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE = range(14)
-W_ROWS = NLE + 1
+# C q̇, and this step's s, τ and D̂ before they are committed: a step whose result is not
+# finite leaves the state as it was).
+C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW = (
+    range(17))
+W_ROWS = D_NEW + 1
 #: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
 GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
 
@@ -41,9 +43,10 @@ M_SYM, CHOL = range(2)
 WM_MATS = CHOL + 1
 
 # NDO rows ``ov`` (O_ROWS, nv): d̂, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, the LU's
-# row swaps, then scratch.
-O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X = range(7)
-O_ROWS = O_X + 1
+# row swaps, then scratch (p_k, two temporaries, and this sample's d̂ and β before they are
+# committed).
+O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X, O_DNEW, O_BNEW = range(9)
+O_ROWS = O_BNEW + 1
 # NDO matrices ``om`` (OM_MATS, nv, nv): hεX, M_{k−1}, the LU factors of M_{k−1} + hεX, two
 # scratch, then C + Cᵀ and M at the last exact eigenvalue check.
 OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z, OM_AREF, OM_MREF = range(7)

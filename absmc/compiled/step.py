@@ -23,6 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 from absmc.compiled import bridge
+from absmc.compiled.layout import D_NEW, O_DNEW, TAU_NEW
+from absmc.errors import NonFiniteTorqueError
 
 if TYPE_CHECKING:  # type-only: the compiled core imports nothing above it at run time
     from absmc.compiled.layout import ControllerState
@@ -87,6 +89,8 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
     which converts them or raises ShapeError / NonFiniteError, and the step runs once more.
+    A result that is not finite raises :class:`~absmc.errors.NonFiniteTorqueError`, the
+    state untouched.
 
     Args:
         path: :func:`choose_path`'s answer, ``native`` or ``bindings``.
@@ -100,10 +104,14 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
     if path.name == NATIVE:
         step = bridge.step(robot.native_model(), kernels.native_law(kernel),
                            robot.is_vector_space, state)
-        tau, ok = state.tau, kernels.OK
+        tau, ok, nonfinite = state.tau, kernels.OK, kernels.NONFINITE
 
         def run(q, v, q_d, v_d, a_d):
-            if step(q, v, q_d, v_d, a_d) != ok:  # converted (or an error raised), once more
+            status = step(q, v, q_d, v_d, a_d)
+            if status != ok:
+                if status == nonfinite:
+                    raise_nonfinite(robot, state)
+                # converted (or an error raised), once more
                 return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)])
             return tau.copy()
         return run
@@ -118,20 +126,36 @@ def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
     M, C, G = data.M, data.C, data.g
     w, wm, cs, ov, om, os = state.args
     crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-    tau, z1, ok = state.tau, state.z1, kernels.OK
+    tau, z1, ok, nonfinite = state.tau, state.z1, kernels.OK, kernels.NONFINITE
     vector_space, difference = robot.is_vector_space, pin.difference
 
     def run(q, v, q_d, v_d, a_d):
         try:
+            # the kernel's entry point would read an (n, 1) array as a vector
+            if not q.ndim == v.ndim == q_d.ndim == v_d.ndim == a_d.ndim == 1:
+                raise TypeError
             if not vector_space:
                 z1[:] = difference(m, q_d, q)
             crba(m, data, q)
             coriolis(m, data, q, v)
             gravity(m, data, q)
             status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os)
-        except (TypeError, ValueError):  # not float64 vectors, or sizes Pinocchio refuses
-            status = -1
-        if status != ok:  # once more with converted inputs (float vectors of the right
-            return run(*checked(q, v, q_d, v_d, a_d))  # sizes), or an error raised
+        except (AttributeError, TypeError, ValueError):  # not float64 vectors (or not
+            status = -1  # arrays), or sizes Pinocchio refuses
+        if status != ok:
+            if status == nonfinite:
+                raise_nonfinite(robot, state)
+            # once more with converted inputs (float vectors of the right sizes), or an
+            # error raised
+            return run(*checked(q, v, q_d, v_d, a_d))
         return tau.copy()
     return run
+
+
+def raise_nonfinite(robot: Robot, state: ControllerState):
+    """Raise the NonFiniteTorqueError of a step that did not commit, naming its joint."""
+    for candidate in (state.w[TAU_NEW], state.w[D_NEW], state.observer.ov[O_DNEW]):
+        bad = np.flatnonzero(~np.isfinite(candidate))
+        if bad.size:
+            raise NonFiniteTorqueError(robot.dof_joint_names[int(bad[0])], robot.name)
+    raise NonFiniteTorqueError(robot.dof_joint_names[0], robot.name)

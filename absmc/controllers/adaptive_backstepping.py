@@ -57,7 +57,7 @@ class AdaptiveBacksteppingSMC(CompiledController):
 
         self._load_terms(z1, dz1, terms)
         state = self.state
-        kernels.absmc_law(v, a_d, terms.C, terms.G, *state.args)
+        self._committed(kernels.absmc_law(v, a_d, terms.C, terms.G, *state.args))
         tau = state.tau.copy()
         if self.observer is not None:
             tau -= self.observer.update(v, terms, self._tau_prev)

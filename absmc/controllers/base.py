@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 
 import numpy as np
 
 from absmc.compiled.layout import ControllerState
 from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
-from absmc.errors import ConfigurationError, ControllerStateError
+from absmc.errors import (
+    ConfigurationError,
+    ControllerStateError,
+    NonFiniteError,
+    NonFiniteTorqueError,
+)
 from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
@@ -82,8 +88,11 @@ class Controller(ABC):
             Joint torque τ (nv,) in [N·m] to hold over the next period.
 
         Raises:
-            ShapeError: An input does not have nq or nv entries.
+            ShapeError: An input does not have nq or nv entries, or is not a real vector.
             NonFiniteError: An input is not finite.
+            NonFiniteTorqueError: The torque would not be finite (an overflow at an
+                unphysical measurement); the call then leaves the controller as it was
+                (a subclass's own law: its own attributes are its to keep).
         """
         if not self._ready:
             raise ControllerStateError(f"call {type(self).__name__}.reset(q0, v0) before "
@@ -103,7 +112,13 @@ class Controller(ABC):
         """Checks, z1 = q ⊖ q_d (paper §3.2, step 1), every dynamics term, then :meth:`law`."""
         q, v, q_d, v_d, a_d = self._checked(q, v, q_d, v_d, a_d)
         z1 = self.robot.difference(q_d, q)
-        return self.law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v))
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            tau = np.asarray(self.law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v)),
+                             dtype=float)
+        if not np.all(np.isfinite(tau)):
+            raise NonFiniteTorqueError(self.robot.dof_joint_names[int(np.flatnonzero(
+                ~np.isfinite(tau))[0])], type(self).__name__)
+        return tau
 
     step = __call__
 
@@ -233,6 +248,26 @@ class CompiledController(Controller):
         return run(q, v, q_d, v_d, a_d)
 
     step = __call__
+
+    def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
+        """The python path (:meth:`Controller._step`), undone if its torque is not finite."""
+        saved = [a.copy() for a in self.state.args]
+        observer = None if self.observer is None else copy.deepcopy(vars(self.observer))
+        try:
+            return super()._step(q, v, q_d, v_d, a_d)
+        except NonFiniteError:  # the law's or the observer's result: undo both
+            for buffer, before in zip(self.state.args, saved, strict=True):
+                buffer[...] = before
+            if observer is not None:
+                vars(self.observer).update(observer)
+            raise
+
+    def _committed(self, ok: bool) -> None:
+        """Raise NonFiniteTorqueError when a law kernel did not commit (python path)."""
+        if not ok:
+            from absmc.compiled.step import raise_nonfinite
+
+            raise_nonfinite(self.robot, self.state)
 
     def _load_terms(self, z1: np.ndarray, dz1: np.ndarray, terms: DynamicsTerms) -> None:
         """Put z1, ż1 and M into the state's buffers (python path)."""

@@ -34,5 +34,5 @@ class SMC(CompiledController):
 
         self._load_terms(z1, dz1, terms)
         w, wm, cs = self.state.args[:3]
-        kernels.smc_law(v, a_d, terms.C, terms.G, w, wm, cs)
+        self._committed(kernels.smc_law(v, a_d, terms.C, terms.G, w, wm, cs))
         return self.state.tau.copy()

@@ -45,7 +45,7 @@ import warnings
 import numpy as np
 
 from absmc.compiled.layout import ObserverState, lower_triangular_ones
-from absmc.errors import ConfigurationError, GainsError
+from absmc.errors import ConfigurationError, GainsError, NonFiniteError
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms
 
@@ -139,9 +139,13 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         from absmc.compiled import kernels  # numba, on first use
 
         has_tau = tau_prev is not None
-        return kernels.ndo_update(np.asarray(v, dtype=float), terms.M, terms.C, terms.G,
-                                  tau_prev if has_tau else self._no_tau, has_tau,
-                                  *self.state.args).copy()
+        d_hat = kernels.ndo_update(np.asarray(v, dtype=float), terms.M, terms.C, terms.G,
+                                   tau_prev if has_tau else self._no_tau, has_tau,
+                                   *self.state.args)
+        if d_hat is None:
+            raise NonFiniteError("NDO: the disturbance estimate is not finite at this sample "
+                                 "(an overflow); the observer is as it was")
+        return d_hat.copy()
 
     def check_condition(self) -> bool:
         """Warn (ObserverConditionWarning) if ε ≤ sup ‖Ṁ‖₂ seen so far; return whether it held."""

@@ -50,8 +50,12 @@ class PinocchioPlant(Plant):
                  velocity_bound: float = 1e3):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
-        if int(substeps) < 1:
-            raise ConfigurationError(f"substeps = {substeps!r} must be ≥ 1")
+        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool)
+                and substeps >= 1):
+            raise ConfigurationError(f"substeps = {substeps!r} must be an integer ≥ 1")
+        if not velocity_bound > 0:  # NaN too: it would switch the divergence check off
+            raise ConfigurationError(f"velocity_bound = {velocity_bound!r} must be > 0 [rad/s] "
+                                     "(inf for no bound)")
         self.robot = robot
         self.dt = float(dt)
         self.joint_names = robot.dof_joint_names
@@ -303,7 +307,11 @@ def _torque_limit(robot: Robot, torque_limit) -> np.ndarray | None:
     if torque_limit is True or isinstance(torque_limit, np.bool_) and torque_limit:
         lim = robot.effort_limit
     else:
-        lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (robot.nv,)).copy()
+        try:
+            lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (robot.nv,)).copy()
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"torque_limit must be True, False, one number or "
+                                     f"{robot.nv} numbers [N·m], got {torque_limit!r}") from None
         if np.any(~(lim > 0)):
             raise ConfigurationError(f"torque limits must be > 0, got {lim}")
     return None if np.all(np.isinf(lim)) else lim
