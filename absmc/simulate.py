@@ -48,9 +48,10 @@ class SimulationResult:
         torque_limit_violations: Samples at which some |τ_i| exceeded its limit.
         info: Free-form run facts (observer condition, options).
         d_lumped: What an observer on the controller's model should estimate,
-            M_c q̈ + C_c q̇ + G_c − τ (docs/design.md §1's lumped d: injected disturbance, model
-            error and saturation), when the plant differs from the controller's model or
-            τ was saturated; ``None`` when it equals ``d``.
+            M_c q̈ + C_c q̇ + G_c − τ with τ the torque it was fed (docs/design.md §1's
+            lumped d: injected disturbance, model error, and saturation when it was fed the
+            commanded τ), when the plant differs from the controller's model or τ was
+            saturated and not fed back; ``None`` when it equals ``d``.
     """
 
     controller: str
@@ -118,6 +119,7 @@ def simulate(
     velocity_bound: float = 1e3,
     sensor: Sensor | None = None,
     progress: Callable[[float], None] | None = None,
+    feed_applied: bool = True,
 ) -> SimulationResult:
     """Run ``controller`` in closed loop on ``plant`` tracking ``reference``.
 
@@ -142,6 +144,9 @@ def simulate(
         sensor: What the controller measures (noise, encoder counts, delay); the exact
             state by default. The result records the plant's true state.
         progress: Called with the fraction done, about every 1 %.
+        feed_applied: After a period in which the plant clipped τ, give the controller the
+            torque the plant applied (``tau_applied``), so that its observer does not book
+            the clipping as disturbance; ``False``: it takes the τ it commanded.
 
     Returns:
         The time series of the run.
@@ -196,13 +201,16 @@ def simulate(
     rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
         "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
     samples = zip(t_rec.tolist(), rec["q_ref"], rec["v_ref"], rec["a_ref"], strict=True)
+    clipped = False  # whether the last period's applied τ differs from the commanded one
     for k, (t, q_d, v_d, a_d) in enumerate(samples):
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
+        if stream is not None:
+            q, v = stream.measure(q, v)
         try:
-            if stream is None:
-                tau = controller(q, v, q_d, v_d, a_d)
+            if clipped:  # the observer takes what was applied (docs/design.md §9)
+                tau = controller(q, v, q_d, v_d, a_d, tau_applied=plant.tau_applied)
             else:
-                tau = controller(*stream.measure(q, v), q_d, v_d, a_d)
+                tau = controller(q, v, q_d, v_d, a_d)
         except NonFiniteTorqueError as exc:
             raise DivergenceError(t, exc.joint, "controller torque is not finite") from None
         tau = np.asarray(tau, dtype=float)  # a user controller's τ may be of another type
@@ -230,6 +238,7 @@ def simulate(
         if saturates:
             rec_applied[k] = plant.tau_applied
             violations += plant.saturated
+            clipped = feed_applied and plant.saturated
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:
@@ -242,8 +251,9 @@ def simulate(
         rec["z1"] = np.array([model.difference(qd, qk)
                               for qd, qk in zip(rec["q_ref"], rec_q, strict=True)])
     d_lumped = None
-    if (mismatch or violations) and isinstance(plant, PinocchioPlant):
-        d_lumped = _lumped_disturbance(model, plant.robot, rec)
+    if (mismatch or violations and not feed_applied) and isinstance(plant, PinocchioPlant):
+        d_lumped = _lumped_disturbance(model, plant.robot, rec,
+                                       rec_applied if feed_applied else rec_tau)
     info = {}
     observer = getattr(controller, "observer", None)
     if observer is not None and hasattr(observer, "check_condition"):
@@ -276,15 +286,16 @@ def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
                           torque_limit=torque_limit, velocity_bound=velocity_bound), mismatch
 
 
-def _lumped_disturbance(model: Robot, plant: Robot, rec: dict) -> np.ndarray:
-    """M_c(q) q̈ + C_c q̇ + G_c − τ at each sample, q̈ from the plant (docs/design.md §9).
+def _lumped_disturbance(model: Robot, plant: Robot, rec: dict, fed: np.ndarray) -> np.ndarray:
+    """M_c(q) q̈ + C_c q̇ + G_c − τ_fed at each sample, q̈ from the plant (docs/design.md §9).
 
     The lumped d of docs/design.md §1 that an observer on the controller's model should
-    estimate; evaluated once after the run, off the control loop.
+    estimate when it is fed the torques ``fed`` (N+1, nv) (commanded or applied);
+    evaluated once after the run, off the control loop.
     """
     out = np.empty_like(rec["d"])
     for k in range(len(out)):
         q, v = rec["q"][k], rec["v"][k]
         a = plant.forward_dynamics(q, v, rec["tau_applied"][k] + rec["d"][k])
-        out[k] = model.mass_matrix(q) @ a + model.nonlinear_effects(q, v) - rec["tau"][k]
+        out[k] = model.mass_matrix(q) @ a + model.nonlinear_effects(q, v) - fed[k]
     return out

@@ -111,3 +111,50 @@ def test_a_disturbance_of_another_length_is_a_shape_error():
     with pytest.raises(ShapeError, match="nv=2"):
         absmc.simulate(absmc.SMC(robot), absmc.paper_reference(), duration=0.01,
                        disturbance=absmc.ConstantDisturbance([1.0, 2.0, 3.0]))
+
+
+# ----------------------------------------------------------------------------- applied τ
+def _saturated_run(feed_applied, robot, ctrl):
+    limit = np.array([40.0, 20.0])  # clips the paper arm's first swing (max |τ| 54 / 26)
+    return absmc.simulate(ctrl, absmc.paper_reference(), duration=3.0, q0=[0.1, 0.1],
+                          disturbance=absmc.paper_disturbance(seed=0), torque_limit=limit,
+                          substeps=2, feed_applied=feed_applied)
+
+
+@pytest.mark.parametrize("make", [lambda r: absmc.NDOABSMC(r, absmc.Gains.paper()),
+                                  lambda r: PythonLaw(r, absmc.Gains.paper())],
+                         ids=["compiled", "python path"])
+def test_fed_the_applied_torque_the_observer_no_longer_books_the_clipping(make):
+    robot = absmc.load_robot("paper")
+    fed = _saturated_run(True, robot, make(robot))
+    commanded = _saturated_run(False, robot, make(robot))
+    assert 100 < fed.torque_limit_violations < commanded.torque_limit_violations
+    after = fed.t > 0.02
+
+    def error(r):  # against the disturbance really injected into the plant
+        return np.sqrt(np.mean((r.d[after] - r.d_hat[after]) ** 2))
+
+    # booked as disturbance, the clipping winds the estimate up (17 N·m RMS here, 0.09 fed)
+    assert error(fed) < 0.1 * error(commanded)
+    assert np.all(np.abs(fed.z1[fed.t > 2.0]) < 1e-3)  # and the arm still tracks
+    assert fed.d_lumped is None  # nothing but d to estimate: same model, clipping fed back
+    assert np.all(np.abs(fed.tau_applied) <= [40.0, 20.0])
+
+
+def test_applied_torque_of_the_wrong_shape_or_not_finite_is_refused(ur5):
+    ctrl = absmc.NDOABSMC(ur5)
+    ctrl.reset(ur5.q_home)
+    args = (ur5.q_home, np.zeros(6), ur5.q_home, np.zeros(6), np.zeros(6))
+    twin = absmc.NDOABSMC(ur5)
+    twin.reset(ur5.q_home)
+    for c in (ctrl, twin):
+        c(*args)
+    with pytest.raises(ShapeError, match="tau_applied"):
+        ctrl(*args, tau_applied=np.zeros(5))
+    with pytest.raises(absmc.NonFiniteError, match="tau_applied"):
+        ctrl(*args, tau_applied=np.full(6, np.nan))
+    # nothing of the refused calls stays behind: the next steps are the twin's
+    for _ in range(3):
+        np.testing.assert_array_equal(ctrl(*args), twin(*args))
+    tau = twin.tau.copy()
+    np.testing.assert_array_equal(ctrl(*args, tau_applied=tau), twin(*args))

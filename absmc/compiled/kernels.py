@@ -27,6 +27,7 @@ import numpy as np
 from absmc.compiled.layout import (
     C1,
     CHOL,
+    CS_APPLIED,
     CS_DT,
     CS_HAS_TAU,
     CS_NQ,
@@ -73,6 +74,7 @@ from absmc.compiled.layout import (
     RHO,
     S_NEW,
     TAU,
+    TAU_APPLIED,
     TAU_NEW,
     TMP,
     W_ROWS,
@@ -83,8 +85,9 @@ from absmc.compiled.layout import (
 )
 
 #: Status codes of the step kernels: done; an input of the wrong size or not finite; a
-#: result that is not finite (both leave the state untouched).
-OK, BAD_INPUT, NONFINITE = 0, 1, 2
+#: result that is not finite; a given applied torque that is not finite (all but the first
+#: leave the state untouched).
+OK, BAD_INPUT, NONFINITE, BAD_APPLIED = 0, 1, 2, 3
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -433,8 +436,10 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     _matvec(C, v, nle)
     _matvec(M, u, mu)
     ok = True
-    if observe:  # uses τ_{k−1}, in w[TAU]
-        ok = _ndo_estimate(v, M, C, G, w[TAU], cs[CS_HAS_TAU] != 0.0, ov, om, os)
+    if observe:  # τ_{k−1}: the applied one when the caller gave it, else w[TAU]
+        applied = cs[CS_APPLIED] != 0.0
+        ok = _ndo_estimate(v, M, C, G, w[TAU_APPLIED] if applied else w[TAU],
+                           applied or cs[CS_HAS_TAU] != 0.0, ov, om, os)
     for i in range(n):
         tau[i] = (nle[i] + G[i]) - w[D_HAT, i] + mu[i]
         if observe:
@@ -489,10 +494,25 @@ def _smc_law(v, a_d, C, G, w, wm, cs):
 _STEP_SIG = nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat,
                      _mat3, _vec)
 @nb.njit(**_JIT)
+def _applied_ok(w, cs):
+    """Whether the applied torque the caller gave (if any) is finite; the flag is cleared."""
+    if cs[CS_APPLIED] == 0.0:
+        return True
+    if _all_finite(w[TAU_APPLIED]):
+        return True
+    cs[CS_APPLIED] = 0.0
+    return False
+
+
+@nb.njit(**_JIT)
 def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    if not _applied_ok(w, cs):
+        return BAD_APPLIED
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
-    return OK if _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os) else NONFINITE
+    ok = _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    cs[CS_APPLIED] = 0.0
+    return OK if ok else NONFINITE
 
 
 @_fixed(_STEP_SIG)
@@ -508,13 +528,18 @@ def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
 @nb.njit(**_JIT)
 def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     """:func:`_absmc_law` alone, for the python path; returns whether it committed."""
-    return _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    ok = _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
+    cs[CS_APPLIED] = 0.0
+    return ok
 
 
 @nb.njit(**_JIT)
 def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+    if not _applied_ok(w, cs):
+        return BAD_APPLIED
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
+    cs[CS_APPLIED] = 0.0  # no observer: the applied torque is not needed
     return OK if _smc_law(v, a_d, C, G, w, wm, cs) else NONFINITE
 
 

@@ -21,21 +21,25 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from absmc.errors import ShapeError
+
 # Controller work rows ``w`` (W_ROWS, nv): the gains, D̂, τ of the last step, the sliding
 # variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
 # C q̇, and this step's s, τ and D̂ before they are committed: a step whose result is not
-# finite leaves the state as it was).
-C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW = (
-    range(17))
-W_ROWS = D_NEW + 1
+# finite leaves the state as it was), and the torque applied over the last period when the
+# caller gives it (else the observer takes the τ this controller commanded).
+(C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW,
+ TAU_APPLIED) = range(18)
+W_ROWS = TAU_APPLIED + 1
 #: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
 GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
 
 # Controller scalars ``cs``: h [s]; whether τ_{k−1} exists; nq; whether q lives in a vector
 # space (then the kernel forms z1 = q − q_d itself, else the caller writes q ⊖ q_d into
-# w[Z1] first); sat (1) or sgn (0) switching; whether the NDO runs inside the step.
-CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE = range(6)
-CS_SIZE = CS_OBSERVE + 1
+# w[Z1] first); sat (1) or sgn (0) switching; whether the NDO runs inside the step; whether
+# this call's caller put the applied torque into w[TAU_APPLIED] (cleared by the step).
+CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE, CS_APPLIED = range(7)
+CS_SIZE = CS_APPLIED + 1
 
 # Controller matrices ``wm`` (WM_MATS, nv, nv): symmetrised M, scratch for its Cholesky
 # factor.
@@ -166,6 +170,22 @@ class ControllerState:
     def args(self) -> tuple[np.ndarray, ...]:
         """(w, wm, cs, ov, om, os): what a step kernel takes after q, …, M, C, G."""
         return (self.w, self.wm, self.cs, *self.observer.args)
+
+    def give_applied(self, tau_applied) -> None:
+        """Let this call's NDO take ``tau_applied`` (nv,) as τ_{k−1}, not the commanded τ.
+
+        Raises:
+            ShapeError: ``tau_applied`` does not have nv entries.
+        """
+        if np.shape(tau_applied) != (self.nv,):
+            raise ShapeError(f"tau_applied.shape={np.shape(tau_applied)} but the controller has "
+                             f"nv={self.nv}")
+        self.w[TAU_APPLIED] = tau_applied
+        self.cs[CS_APPLIED] = 1.0
+
+    def forget_applied(self) -> None:
+        """Undo :meth:`give_applied` for a call that did not run."""
+        self.cs[CS_APPLIED] = 0.0
 
     @property
     def tau(self) -> np.ndarray:

@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from absmc.compiled import bridge
 from absmc.compiled.layout import D_NEW, O_DNEW, TAU_NEW
-from absmc.errors import NonFiniteTorqueError
+from absmc.errors import NonFiniteError, NonFiniteTorqueError
 
 if TYPE_CHECKING:  # type-only: the compiled core imports nothing above it at run time
     from absmc.compiled.layout import ControllerState
@@ -84,7 +84,7 @@ def _warn_once(message: str) -> None:
 
 def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
                  checked: Callable) -> Callable:
-    """``run(q, v, q_d, v_d, a_d) -> τ`` (a copy) on the ``native`` or ``bindings`` path.
+    """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) on a compiled path.
 
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
@@ -104,15 +104,17 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
     if path.name == NATIVE:
         step = bridge.step(robot.native_model(), kernels.native_law(kernel),
                            robot.is_vector_space, state)
-        tau, ok, nonfinite = state.tau, kernels.OK, kernels.NONFINITE
+        tau, ok, give_applied = state.tau, kernels.OK, state.give_applied
 
-        def run(q, v, q_d, v_d, a_d):
+        def run(q, v, q_d, v_d, a_d, tau_applied=None):
+            if tau_applied is not None:
+                give_applied(tau_applied)
             status = step(q, v, q_d, v_d, a_d)
             if status != ok:
-                if status == nonfinite:
-                    raise_nonfinite(robot, state)
+                refused(status, robot, state, kernels)
                 # converted (or an error raised), once more
-                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)])
+                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)],
+                           tau_applied)
             return tau.copy()
         return run
     return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked)
@@ -126,10 +128,12 @@ def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
     M, C, G = data.M, data.C, data.g
     w, wm, cs, ov, om, os = state.args
     crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-    tau, z1, ok, nonfinite = state.tau, state.z1, kernels.OK, kernels.NONFINITE
+    tau, z1, ok, give_applied = state.tau, state.z1, kernels.OK, state.give_applied
     vector_space, difference = robot.is_vector_space, pin.difference
 
-    def run(q, v, q_d, v_d, a_d):
+    def run(q, v, q_d, v_d, a_d, tau_applied=None):
+        if tau_applied is not None:
+            give_applied(tau_applied)
         try:
             # the kernel's entry point would read an (n, 1) array as a vector
             if not q.ndim == v.ndim == q_d.ndim == v_d.ndim == a_d.ndim == 1:
@@ -143,13 +147,26 @@ def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
         except (AttributeError, TypeError, ValueError):  # not float64 vectors (or not
             status = -1  # arrays), or sizes Pinocchio refuses
         if status != ok:
-            if status == nonfinite:
-                raise_nonfinite(robot, state)
+            refused(status, robot, state, kernels)
             # once more with converted inputs (float vectors of the right sizes), or an
             # error raised
-            return run(*checked(q, v, q_d, v_d, a_d))
+            return run(*checked(q, v, q_d, v_d, a_d), tau_applied)
         return tau.copy()
     return run
+
+
+def refused(status: int, robot: Robot, state: ControllerState, kernels) -> None:
+    """Raise the error of a step the kernel refused for its result or its applied torque.
+
+    Returns for the statuses the caller handles itself (inputs to convert). Either way
+    the call's applied torque is forgotten (the caller gives it again when it retries).
+    """
+    state.forget_applied()
+    if status == kernels.NONFINITE:
+        raise_nonfinite(robot, state)
+    if status == kernels.BAD_APPLIED:
+        raise NonFiniteError("tau_applied is not finite: give the torque the actuators "
+                             "applied over the last period, or None")
 
 
 def raise_nonfinite(robot: Robot, state: ControllerState):

@@ -74,7 +74,7 @@ class Controller(ABC):
         self._reset_state()
         self._ready = True
 
-    def __call__(self, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
         """One control period: measured state and reference sample in, torque out.
 
         Args:
@@ -83,6 +83,11 @@ class Controller(ABC):
             q_d: Reference configuration (nq,).
             v_d: Reference velocity q̇_d (nv,).
             a_d: Reference acceleration q̈_d (nv,).
+            tau_applied: The torque the actuators really applied over the period that just
+                ended (nv,) [N·m], after saturation or a safety layer, when the caller
+                knows it; the observer then books only the true disturbance, not the
+                clipping (docs/design.md §9). ``None`` (the default): the τ this
+                controller returned last.
 
         Returns:
             Joint torque τ (nv,) in [N·m] to hold over the next period.
@@ -97,7 +102,14 @@ class Controller(ABC):
         if not self._ready:
             raise ControllerStateError(f"call {type(self).__name__}.reset(q0, v0) before "
                                        "the first control step")
-        tau = self._step(q, v, q_d, v_d, a_d)
+        commanded = self._tau_prev
+        if tau_applied is not None and commanded is not None:
+            self._tau_prev = self.robot.check_v(tau_applied, "tau_applied")
+        try:
+            tau = self._step(q, v, q_d, v_d, a_d)
+        except Exception:
+            self._tau_prev = commanded
+            raise
         self._tau_prev = tau
         self.tau = tau
         return tau.copy()
@@ -240,12 +252,12 @@ class CompiledController(Controller):
                                      state, self._checked)
             self._tau_prev = self.tau = state.tau
 
-    def __call__(self, q, v, q_d, v_d, a_d) -> np.ndarray:
+    def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
         """One control period, as :meth:`Controller.__call__` (same inputs, output, errors)."""
         run = self._run
         if run is None:  # before reset, or the python path
-            return super().__call__(q, v, q_d, v_d, a_d)
-        return run(q, v, q_d, v_d, a_d)
+            return super().__call__(q, v, q_d, v_d, a_d, tau_applied)
+        return run(q, v, q_d, v_d, a_d, tau_applied)
 
     step = __call__
 
