@@ -44,6 +44,7 @@ from absmc.observers import (
 )
 from absmc.references import FunctionReference, Reference, SinusoidReference, paper_reference
 from absmc.robot import DynamicsTerms, Robot, load_robot
+from absmc.safety import Safety, SafetyFault
 from absmc.simulate import SimulationResult, simulate
 
 __version__ = "0.1.0"
@@ -76,6 +77,8 @@ __all__ = [
     "ReferenceLimitError",
     "Robot",
     "RobotModelError",
+    "Safety",
+    "SafetyFault",
     "ShapeError",
     "SimulationResult",
     "SinusoidDisturbance",

@@ -202,6 +202,8 @@ def simulate(
         "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
     samples = zip(t_rec.tolist(), rec["q_ref"], rec["v_ref"], rec["a_ref"], strict=True)
     clipped = False  # whether the last period's applied τ differs from the commanded one
+    guarded = getattr(controller, "safety", None) is not None
+    end = n_steps  # the last sample: earlier when the safety layer faults
     for k, (t, q_d, v_d, a_d) in enumerate(samples):
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
         if stream is not None:
@@ -230,7 +232,9 @@ def simulate(
                 rec_dh[k] = d_hat_buffer
             if D_hat_buffer is not None:
                 rec_Dh[k] = D_hat_buffer
-        if k == n_steps:  # the last sample's torque is never applied
+        if guarded and controller.fault is not None:  # the run ends on the fault
+            end = k
+        if k == end:  # the last sample's torque is never applied
             if saturates:
                 rec_applied[k] = plant.saturate(tau)
             break
@@ -243,6 +247,10 @@ def simulate(
             progress(k / n_steps)
     if progress is not None:
         progress(1.0)
+    if end < n_steps:
+        rec = {name: array[:end + 1] for name, array in rec.items()}
+        rec_q, rec_tau, rec_applied = rec["q"], rec["tau"], rec["tau_applied"]
+        t_rec = t_rec[:end + 1]
     if not saturates:  # τ was applied as commanded
         rec_applied[:] = rec_tau
     if model.is_vector_space:
@@ -255,6 +263,10 @@ def simulate(
         d_lumped = _lumped_disturbance(model, plant.robot, rec,
                                        rec_applied if feed_applied else rec_tau)
     info = {}
+    if guarded:
+        info["safety"] = controller.safety_report()
+        if controller.fault is not None:
+            info["safety_fault"] = str(controller.fault)
     observer = getattr(controller, "observer", None)
     if observer is not None and hasattr(observer, "check_condition"):
         info["observer_condition_held"] = observer.check_condition()

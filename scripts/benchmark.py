@@ -126,6 +126,26 @@ def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
             "kernel_work_over_a": run - call}
 
 
+def safety_cost(robot, gains, sample, rounds: int) -> float:
+    """What the safety layer adds to one ndo_absmc step [µs]: median of paired differences.
+
+    The layer with every part on (saturation, a 1000 N·m/s rate limit, a 0.05 rad position
+    guard, the URDF's velocity guard); the sample is inside every limit, as in a normal run.
+    """
+    plain = absmc.make_controller("ndo_absmc", robot, gains)
+    safe = absmc.make_controller("ndo_absmc", robot, gains, safety=absmc.Safety(
+        torque_rate_limit=1000.0, position_margin=0.05, velocity_limit=True))
+    for c in (plain, safe):
+        c.reset(sample[0], sample[1])
+    number = 2000
+    for _ in range(number // 2):
+        plain(*sample)
+        safe(*sample)
+    diffs = [_per_call(lambda: safe(*sample), number) - _per_call(lambda: plain(*sample), number)
+             for _ in range(rounds)]
+    return float(np.median(diffs))
+
+
 def _bindings_controller(robot, gains):
     """ndo_absmc on Pinocchio's Python bindings (the path without absmc._native)."""
     previous = os.environ.get("ABSMC_NATIVE")
@@ -162,6 +182,7 @@ def bench_robot(name: str, rounds: int) -> dict:
         ctrl.reset(q, v)
         t, ratio = paired(pinocchio_calls, lambda c=ctrl: c(*sample), rounds)
         out[f"b_{ctrl_name}_us"], out[f"b_{ctrl_name}_over_a"] = t, ratio
+    out["safety_added_us"] = safety_cost(robot, gains, sample, rounds)
     bindings = _bindings_controller(robot, gains)
     bindings.reset(q, v)
     out["b_bindings_ndo_absmc_us"], out["b_bindings_ndo_absmc_over_a"] = paired(
@@ -291,6 +312,7 @@ def main(argv=None) -> None:
             print(f"{r['robot']}: absmc._native is not in use; (b) is the bindings path")
             continue
         rest = r["b_ndo_absmc_over_a"] - r["compiled_run_over_a"]
+        print(f"{r['robot']}: the safety layer adds {r['safety_added_us']:.2f} µs per step")
         print(f"{r['robot']}: (b) = {r['b_ndo_absmc_over_a']:.2f} (a): Pinocchio's passes "
               f"compiled with the extension's call {r['compiled_passes_and_call_over_a']:.2f}, "
               f"kernel work {r['kernel_work_over_a']:.2f}, Python call and τ's copy {rest:.2f}; "

@@ -18,7 +18,7 @@ PACKAGE = ROOT / "absmc"
 FLOORS = [
     ("absmc.errors", "absmc.compiled", "absmc._native"),
     ("absmc.urdf", "absmc.joints", "absmc.robot", "absmc.gains", "absmc.references",
-     "absmc.disturbances", "absmc.sensors"),
+     "absmc.disturbances", "absmc.sensors", "absmc.safety"),
     ("absmc.observers", "absmc.forcing"),
     ("absmc.controllers", "absmc.plants"),
     ("absmc.simulate", "absmc.metrics"),

@@ -40,6 +40,8 @@ from absmc.compiled.layout import (
     DELTA,
     DZ1,
     ETA,
+    FAULT_POSITION,
+    FAULT_VELOCITY,
     GAMMA,
     K1,
     M_SYM,
@@ -73,6 +75,27 @@ from absmc.compiled.layout import (
     OS_SIZE,
     RHO,
     S_NEW,
+    SS_COUNT,
+    SS_FAULT,
+    SS_FAULT_JOINT,
+    SS_FAULT_SAMPLE,
+    SS_HAS_LAST,
+    SS_HELD,
+    SS_ON,
+    SS_SIZE,
+    SV_DAMPING,
+    SV_EFFORT,
+    SV_GRAV,
+    SV_LAST,
+    SV_LOWER,
+    SV_MARGIN,
+    SV_N_POS,
+    SV_N_RATE,
+    SV_N_SAT,
+    SV_ROWS,
+    SV_STEP,
+    SV_UPPER,
+    SV_VMAX,
     TAU,
     TAU_APPLIED,
     TAU_NEW,
@@ -489,10 +512,94 @@ def _smc_law(v, a_d, C, G, w, wm, cs):
     return True
 
 
+# ---------------------------------------------------------------------------- safety layer
+@nb.njit(**_JIT)
+def _clip(x, limit):
+    return min(max(x, -limit), limit)
+
+
+@nb.njit(**_JIT)
+def safe_torque(v, G, w, sv):
+    """The fault torque into ``w[TAU]``: G − K_d q̇ within the effort limits (§8.5)."""
+    tau = w[TAU]
+    for i in range(tau.shape[0]):
+        tau[i] = _clip(G[i] - sv[SV_DAMPING, i] * v[i], sv[SV_EFFORT, i])
+        sv[SV_LAST, i] = tau[i]
+
+
+@nb.njit(**_JIT)
+def _safety_guard(q, v, G, w, cs, sv, ss):
+    """Before the law: fault on a joint past its position limit or its velocity guard.
+
+    Returns whether the layer is in its fault state (then the fault torque is in
+    ``w[TAU]`` and the law is not run). Off (``ss[SS_ON] = 0``): False, nothing done.
+    """
+    if ss[SS_ON] == 0.0:
+        return False
+    n = v.shape[0]
+    count = ss[SS_COUNT]
+    for i in range(n):
+        sv[SV_GRAV, i] = G[i]
+    if ss[SS_FAULT] == 0.0:
+        vector_space = cs[CS_VECTOR_SPACE] != 0.0
+        for i in range(n):
+            cause = 0
+            if abs(v[i]) > sv[SV_VMAX, i]:
+                cause = FAULT_VELOCITY
+            elif vector_space and (q[i] < sv[SV_LOWER, i] or q[i] > sv[SV_UPPER, i]):
+                cause = FAULT_POSITION
+            if cause != 0:
+                ss[SS_FAULT], ss[SS_FAULT_JOINT], ss[SS_FAULT_SAMPLE] = cause, i, count
+                break
+    if ss[SS_FAULT] == 0.0:
+        return False
+    safe_torque(v, G, w, sv)
+    ss[SS_HAS_LAST] = 1.0
+    ss[SS_COUNT] = count + 1.0
+    return True
+
+
+@nb.njit(**_JIT)
+def _safety_shape(q, v, G, w, cs, sv, ss):
+    """After the law: the τ sent, into ``w[TAU]`` (what the observer takes next period).
+
+    Per joint: inside the position margin and moving toward the limit, G − K_d q̇ (oppose
+    further motion); then saturation at the effort limit; then the rate limit from the τ
+    sent last (not at the first τ after reset). Each intervention is counted.
+    """
+    if ss[SS_ON] == 0.0:
+        return
+    tau = w[TAU]
+    vector_space = cs[CS_VECTOR_SPACE] != 0.0
+    has_last = ss[SS_HAS_LAST] != 0.0
+    for i in range(tau.shape[0]):
+        t = tau[i]
+        if vector_space:
+            margin = sv[SV_MARGIN, i]
+            if ((q[i] < sv[SV_LOWER, i] + margin and v[i] < 0.0)
+                    or (q[i] > sv[SV_UPPER, i] - margin and v[i] > 0.0)):
+                t = G[i] - sv[SV_DAMPING, i] * v[i]
+                sv[SV_N_POS, i] += 1.0
+        effort = sv[SV_EFFORT, i]
+        if abs(t) > effort:
+            t = _clip(t, effort)
+            sv[SV_N_SAT, i] += 1.0
+        if has_last:
+            last, step = sv[SV_LAST, i], sv[SV_STEP, i]
+            if abs(t - last) > step:
+                t = last + _clip(t - last, step)
+                sv[SV_N_RATE, i] += 1.0
+        tau[i] = t
+        sv[SV_LAST, i] = t
+    ss[SS_HAS_LAST] = 1.0
+    ss[SS_HELD] = 0.0  # a good measurement ends a run of held ones
+    ss[SS_COUNT] += 1.0
+
+
 # The step kernels have fixed signatures (:func:`_fixed`): an input of another dtype or rank
 # is a TypeError (the controller then converts it) instead of a new compilation.
 _STEP_SIG = nb.int64(_vec, _vec, _vec, _vec, _vec, _mat, _mat, _vec, _mat, _mat3, _vec, _mat,
-                     _mat3, _vec)
+                     _mat3, _vec, _mat, _vec)
 @nb.njit(**_JIT)
 def _applied_ok(w, cs):
     """Whether the applied torque the caller gave (if any) is finite; the flag is cleared."""
@@ -505,24 +612,30 @@ def _applied_ok(w, cs):
 
 
 @nb.njit(**_JIT)
-def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss):
     if not _applied_ok(w, cs):
         return BAD_APPLIED
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
+    if _safety_guard(q, v, G, w, cs, sv, ss):
+        cs[CS_APPLIED] = 0.0
+        return OK  # the fault torque, the law's state untouched
     ok = _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
     cs[CS_APPLIED] = 0.0
-    return OK if ok else NONFINITE
+    if not ok:
+        return NONFINITE
+    _safety_shape(q, v, G, w, cs, sv, ss)
+    return OK
 
 
 @_fixed(_STEP_SIG)
-def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+def absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss):
     """One whole adaptive backstepping SMC period from the measured state and reference.
 
     Returns BAD_INPUT when an input has the wrong size or is not finite, NONFINITE when the
     result is not (an overflow), in both cases leaving the controller's state untouched.
     """
-    return _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os)
+    return _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss)
 
 
 @nb.njit(**_JIT)
@@ -534,22 +647,39 @@ def absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
 
 
 @nb.njit(**_JIT)
-def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss):
     if not _applied_ok(w, cs):
         return BAD_APPLIED
     if not _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         return BAD_INPUT
     cs[CS_APPLIED] = 0.0  # no observer: the applied torque is not needed
-    return OK if _smc_law(v, a_d, C, G, w, wm, cs) else NONFINITE
+    if _safety_guard(q, v, G, w, cs, sv, ss):
+        return OK
+    if not _smc_law(v, a_d, C, G, w, wm, cs):
+        return NONFINITE
+    _safety_shape(q, v, G, w, cs, sv, ss)
+    return OK
 
 
 @_fixed(_STEP_SIG)
-def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os):
+def smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss):
     """One whole conventional SMC period; BAD_INPUT and NONFINITE as :func:`absmc_step`.
 
     Takes (and ignores) the observer buffers, so that every step kernel has one signature.
     """
-    return _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os)
+    return _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss)
+
+
+@nb.njit(**_JIT)
+def safety_guard(q, v, G, w, cs, sv, ss):
+    """:func:`_safety_guard` alone, for the python path."""
+    return _safety_guard(q, v, G, w, cs, sv, ss)
+
+
+@nb.njit(**_JIT)
+def safety_shape(q, v, G, w, cs, sv, ss):
+    """:func:`_safety_shape` alone, for the python path."""
+    _safety_shape(q, v, G, w, cs, sv, ss)
 
 
 @nb.njit(**_JIT)
@@ -578,7 +708,8 @@ def _views(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
             nb.carray(G, nv), nb.carray(state[0], (W_ROWS, nv)),
             nb.carray(state[1], (WM_MATS, nv, nv)), nb.carray(state[2], CS_SIZE),
             nb.carray(state[3], (O_ROWS, nv)), nb.carray(state[4], (OM_MATS, nv, nv)),
-            nb.carray(state[5], OS_SIZE))
+            nb.carray(state[5], OS_SIZE), nb.carray(state[6], (SV_ROWS, nv)),
+            nb.carray(state[7], SS_SIZE))
 
 
 def _absmc_step_c(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):

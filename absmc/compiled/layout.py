@@ -63,6 +63,25 @@ OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_MDOT_REF, O
 OS_SIZE = OS_MMAX_REF + 1
 
 
+# Safety rows ``sv`` (SV_ROWS, nv) (docs/design.md §8.5): effort limits [N·m] (inf: none),
+# the largest change of τ in one period [N·m] (rate limit × h; inf: none), position limits
+# per velocity coordinate and the guard's margin [rad] (±inf where a joint has none), the
+# velocity guard [rad/s], the fault's damping gain [N·m·s/rad], the τ sent last, G at the
+# last good measurement, and the interventions counted per joint: saturated, rate-limited,
+# position-guarded, held.
+(SV_EFFORT, SV_STEP, SV_LOWER, SV_UPPER, SV_MARGIN, SV_VMAX, SV_DAMPING, SV_LAST, SV_GRAV,
+ SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD) = range(13)
+SV_ROWS = SV_N_HOLD + 1
+# Safety scalars ``ss``: whether the layer is on; whether a τ was sent since reset; the
+# fault (0 none, else a FAULT_* cause), its joint and its sample; the sample count; the
+# measurements held in a row, and how many may be.
+SS_ON, SS_HAS_LAST, SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD, SS_HOLD_MAX = (
+    range(8))
+SS_SIZE = SS_HOLD_MAX + 1
+#: Fault causes in ``ss[SS_FAULT]``.
+FAULT_NONE, FAULT_POSITION, FAULT_VELOCITY, FAULT_MEASUREMENT, FAULT_LATE = range(5)
+
+
 def lower_triangular_ones(n: int) -> np.ndarray:
     """X: the n×n lower-triangular matrix of ones (paper eq. 5 for n = 2; design.md §3.1)."""
     return np.tril(np.ones((n, n)))
@@ -127,6 +146,45 @@ class ObserverState:
         return float(self.os[OS_MMAX_SUP])
 
 
+class SafetyState:
+    """The safety layer's compiled state for ``nv`` joints: ``sv`` rows, ``ss`` scalars.
+
+    Off (every limit infinite, ``ss[SS_ON] = 0``) until :meth:`configure`.
+    """
+
+    def __init__(self, nv: int):
+        self.nv = nv
+        self.sv = np.zeros((SV_ROWS, nv))
+        self.ss = np.zeros(SS_SIZE)
+        self.sv[[SV_EFFORT, SV_STEP, SV_UPPER, SV_VMAX]] = np.inf
+        self.sv[SV_LOWER] = -np.inf
+
+    def configure(self, *, effort, step, lower, upper, margin, vmax, damping,
+                  hold_max: int) -> None:
+        """Switch the layer on with these per-joint limits (nv,) (see the row comments)."""
+        for row, values in ((SV_EFFORT, effort), (SV_STEP, step), (SV_LOWER, lower),
+                            (SV_UPPER, upper), (SV_MARGIN, margin), (SV_VMAX, vmax),
+                            (SV_DAMPING, damping)):
+            self.sv[row] = values
+        self.ss[SS_HOLD_MAX] = hold_max
+        self.ss[SS_ON] = 1.0
+
+    def reset(self) -> None:
+        """Start a run: no fault, nothing sent, counters at zero."""
+        self.sv[[SV_LAST, SV_GRAV, SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD]] = 0.0
+        self.ss[[SS_HAS_LAST, SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD]] = 0.0
+
+    @property
+    def on(self) -> bool:
+        """Whether the layer is configured."""
+        return bool(self.ss[SS_ON])
+
+    @property
+    def args(self) -> tuple[np.ndarray, np.ndarray]:
+        """(sv, ss): the safety part of a step kernel's arguments."""
+        return self.sv, self.ss
+
+
 class ControllerState:
     """A controller's compiled state: buffers ``w``, ``wm``, ``cs`` and its observer's.
 
@@ -153,6 +211,7 @@ class ControllerState:
         self.cs[CS_NQ] = nq
         self.cs[CS_VECTOR_SPACE] = vector_space
         self.cs[CS_SAT] = sat
+        self.safety = SafetyState(nv)
         self.attach(observer)
 
     def attach(self, observer: ObserverState | None) -> None:
@@ -161,15 +220,16 @@ class ControllerState:
         self.cs[CS_OBSERVE] = observer is not None
 
     def reset(self) -> None:
-        """Start a run: D̂ = 0, τ = 0, s = 0, no τ_{k−1} (the observer resets itself)."""
+        """Start a run: D̂ = 0, τ = 0, s = 0, no τ_{k−1}, no fault (the observer resets itself)."""
         for row in (D_HAT, TAU, S):
             self.w[row] = 0.0
         self.cs[CS_HAS_TAU] = 0.0
+        self.safety.reset()
 
     @property
     def args(self) -> tuple[np.ndarray, ...]:
-        """(w, wm, cs, ov, om, os): what a step kernel takes after q, …, M, C, G."""
-        return (self.w, self.wm, self.cs, *self.observer.args)
+        """(w, wm, cs, ov, om, os, sv, ss): what a step kernel takes after q, …, M, C, G."""
+        return (self.w, self.wm, self.cs, *self.observer.args, *self.safety.args)
 
     def give_applied(self, tau_applied) -> None:
         """Let this call's NDO take ``tau_applied`` (nv,) as τ_{k−1}, not the commanded τ.
@@ -223,9 +283,10 @@ class ControllerState:
         A compiled step that received a smaller buffer would write past its end.
         """
         n = self.nv
-        sizes = (W_ROWS * n, WM_MATS * n * n, CS_SIZE, O_ROWS * n, OM_MATS * n * n, OS_SIZE)
-        for name, buffer, size in zip(("w", "wm", "cs", "ov", "om", "os"), self.args, sizes,
-                                      strict=True):
+        sizes = (W_ROWS * n, WM_MATS * n * n, CS_SIZE, O_ROWS * n, OM_MATS * n * n, OS_SIZE,
+                 SV_ROWS * n, SS_SIZE)
+        for name, buffer, size in zip(("w", "wm", "cs", "ov", "om", "os", "sv", "ss"),
+                                      self.args, sizes, strict=True):
             if (buffer.size != size or buffer.dtype != np.float64
                     or not buffer.flags.c_contiguous):
                 raise ValueError(f"compiled state: {name} holds {buffer.size} {buffer.dtype} "

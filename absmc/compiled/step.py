@@ -83,14 +83,15 @@ def _warn_once(message: str) -> None:
 
 
 def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
-                 checked: Callable) -> Callable:
+                 checked: Callable, hold: Callable | None = None) -> Callable:
     """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) on a compiled path.
 
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
     which converts them or raises ShapeError / NonFiniteError, and the step runs once more.
     A result that is not finite raises :class:`~absmc.errors.NonFiniteTorqueError`, the
-    state untouched.
+    state untouched. With a safety layer, ``hold(q, v)`` answers a measurement that is not
+    finite, or makes the law overflow, instead (docs/design.md §8.5).
 
     Args:
         path: :func:`choose_path`'s answer, ``native`` or ``bindings``.
@@ -98,6 +99,7 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
         kernel: The law's step kernel (``kernels.absmc_step`` or ``kernels.smc_step``).
         state: The controller's compiled state.
         checked: The controller's input check: the five inputs in, float arrays out.
+        hold: The safety layer's answer to a bad measurement, or ``None``.
     """
     from absmc.compiled import kernels
 
@@ -111,22 +113,23 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
                 give_applied(tau_applied)
             status = step(q, v, q_d, v_d, a_d)
             if status != ok:
-                refused(status, robot, state, kernels)
-                # converted (or an error raised), once more
-                return run(*[np.ascontiguousarray(x) for x in checked(q, v, q_d, v_d, a_d)],
-                           tau_applied)
+                inputs = refused(status, robot, state, kernels, checked, hold, q, v, q_d, v_d,
+                                 a_d)
+                if inputs is None:  # held
+                    return tau.copy()
+                return run(*[np.ascontiguousarray(x) for x in inputs], tau_applied)
             return tau.copy()
         return run
-    return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked)
+    return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked, hold)
 
 
 def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
-                  checked: Callable) -> Callable:
+                  checked: Callable, hold: Callable | None) -> Callable:
     """Pinocchio's bindings on this step's own data, then the kernel."""
     m = robot.model
     data = m.createData()  # the step's own: controllers sharing a robot may run in threads
     M, C, G = data.M, data.C, data.g
-    w, wm, cs, ov, om, os = state.args
+    w, wm, cs, ov, om, os, sv, ss = state.args
     crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
     tau, z1, ok, give_applied = state.tau, state.z1, kernels.OK, state.give_applied
     vector_space, difference = robot.is_vector_space, pin.difference
@@ -143,30 +146,43 @@ def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
             crba(m, data, q)
             coriolis(m, data, q, v)
             gravity(m, data, q)
-            status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os)
+            status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, sv, ss)
         except (AttributeError, TypeError, ValueError):  # not float64 vectors (or not
             status = -1  # arrays), or sizes Pinocchio refuses
         if status != ok:
-            refused(status, robot, state, kernels)
-            # once more with converted inputs (float vectors of the right sizes), or an
-            # error raised
-            return run(*checked(q, v, q_d, v_d, a_d), tau_applied)
+            inputs = refused(status, robot, state, kernels, checked, hold, q, v, q_d, v_d, a_d)
+            if inputs is None:  # held
+                return tau.copy()
+            return run(*inputs, tau_applied)  # converted: once more
         return tau.copy()
     return run
 
 
-def refused(status: int, robot: Robot, state: ControllerState, kernels) -> None:
-    """Raise the error of a step the kernel refused for its result or its applied torque.
+def refused(status: int, robot: Robot, state: ControllerState, kernels, checked: Callable,
+            hold: Callable | None, q, v, q_d, v_d, a_d):
+    """What to do with a step the kernel did not run to its end.
 
-    Returns for the statuses the caller handles itself (inputs to convert). Either way
-    the call's applied torque is forgotten (the caller gives it again when it retries).
+    Returns the inputs converted by ``checked`` (the caller runs the step again), or
+    ``None`` when the safety layer held its torque (it is in ``state.tau``); raises the
+    error of a result or an applied torque that is not finite, or of inputs ``checked``
+    refuses. The call's applied torque is forgotten (the caller gives it again).
     """
     state.forget_applied()
     if status == kernels.NONFINITE:
+        if hold is not None:
+            hold(q, v)
+            return None
         raise_nonfinite(robot, state)
     if status == kernels.BAD_APPLIED:
         raise NonFiniteError("tau_applied is not finite: give the torque the actuators "
                              "applied over the last period, or None")
+    try:
+        return checked(q, v, q_d, v_d, a_d)
+    except NonFiniteError:
+        if hold is None:
+            raise
+        hold(q, v)
+        return None
 
 
 def raise_nonfinite(robot: Robot, state: ControllerState):

@@ -14,6 +14,7 @@ from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
 from absmc.observers.ndo import NonlinearDisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
+from absmc.safety import Safety
 
 
 class AdaptiveBacksteppingSMC(CompiledController):
@@ -40,15 +41,18 @@ class AdaptiveBacksteppingSMC(CompiledController):
         dt: Control period h in [s].
         switching: ``"sat"`` (boundary layer of width ρ) or ``"sgn"``.
         observer: A disturbance observer, or ``None`` (then D̂ estimates all of d).
+        safety: The safety layer between the law and the actuators, or ``None``.
     """
 
     compiled_law = "absmc_step"
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 switching: str = "sat", observer: DisturbanceObserver | None = None):
+                 switching: str = "sat", observer: DisturbanceObserver | None = None,
+                 safety: Safety | None = None):
         if switching not in ("sat", "sgn"):
             raise ConfigurationError(f"switching must be 'sat' or 'sgn', got {switching!r}")
-        super().__init__(robot, gains, dt, sat=switching == "sat", observer=observer)
+        super().__init__(robot, gains, dt, sat=switching == "sat", observer=observer,
+                         safety=safety)
         self.switching = switching
 
     def law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
@@ -57,7 +61,8 @@ class AdaptiveBacksteppingSMC(CompiledController):
 
         self._load_terms(z1, dz1, terms)
         state = self.state
-        self._committed(kernels.absmc_law(v, a_d, terms.C, terms.G, *state.args))
+        w, wm, cs, ov, om, os = state.args[:6]  # the law's buffers (not the safety layer's)
+        self._committed(kernels.absmc_law(v, a_d, terms.C, terms.G, w, wm, cs, ov, om, os))
         tau = state.tau.copy()
         if self.observer is not None:
             tau -= self.observer.update(v, terms, self._tau_prev)
@@ -85,8 +90,9 @@ class ABSMC(AdaptiveBacksteppingSMC):
 
     name = "absmc"
 
-    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3):
-        super().__init__(robot, gains, dt, switching="sgn", observer=None)
+    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
+                 safety: Safety | None = None):
+        super().__init__(robot, gains, dt, switching="sgn", observer=None, safety=safety)
 
 
 class NDOABSMC(AdaptiveBacksteppingSMC):
@@ -102,8 +108,8 @@ class NDOABSMC(AdaptiveBacksteppingSMC):
     name = "ndo_absmc"
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 observer: DisturbanceObserver | None = None):
+                 observer: DisturbanceObserver | None = None, safety: Safety | None = None):
         gains = gains if gains is not None else Gains.for_robot(robot)
         if observer is None:
             observer = NonlinearDisturbanceObserver(gains.eps, dt)
-        super().__init__(robot, gains, dt, switching="sat", observer=observer)
+        super().__init__(robot, gains, dt, switching="sat", observer=observer, safety=safety)

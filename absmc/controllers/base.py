@@ -7,7 +7,23 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from absmc.compiled.layout import ControllerState
+from absmc.compiled.layout import (
+    FAULT_MEASUREMENT,
+    SS_COUNT,
+    SS_FAULT,
+    SS_FAULT_JOINT,
+    SS_FAULT_SAMPLE,
+    SS_HELD,
+    SS_HOLD_MAX,
+    SV_EFFORT,
+    SV_GRAV,
+    SV_LAST,
+    SV_N_HOLD,
+    SV_N_POS,
+    SV_N_RATE,
+    SV_N_SAT,
+    ControllerState,
+)
 from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
 from absmc.errors import (
     ConfigurationError,
@@ -18,6 +34,14 @@ from absmc.errors import (
 from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
+from absmc.safety import FAULT_CAUSES, INTERVENTIONS, Safety, SafetyFault
+
+
+def kernels():
+    """The compiled kernels (numba is imported on first use only)."""
+    from absmc.compiled import kernels as module
+
+    return module
 
 
 class Controller(ABC):
@@ -207,7 +231,8 @@ class CompiledController(Controller):
     _overrides_law = False
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 sat: bool = False, observer: DisturbanceObserver | None = None):
+                 sat: bool = False, observer: DisturbanceObserver | None = None,
+                 safety: Safety | None = None):
         super().__init__(robot, gains, dt)
         self.observer = observer
         if observer is not None:
@@ -215,6 +240,11 @@ class CompiledController(Controller):
         #: The compiled state (docs/design.md §8.2): named views of the step's buffers.
         self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
                                      robot.is_vector_space, sat=sat)
+        #: The safety layer between the law and the actuators (docs/design.md §8.5), or None.
+        self.safety = safety
+        if safety is not None:
+            self.state.safety.configure(**safety.limits(robot, self.dt),
+                                        hold_max=safety.hold_periods)
         self._path = self._choose_path()
         self._run = None
 
@@ -249,7 +279,8 @@ class CompiledController(Controller):
             from absmc.compiled import kernels
 
             self._run = compiled_run(self._path, self.robot, getattr(kernels, self.compiled_law),
-                                     state, self._checked)
+                                     state, self._checked,
+                                     None if self.safety is None else self._hold)
             self._tau_prev = self.tau = state.tau
 
     def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
@@ -262,17 +293,79 @@ class CompiledController(Controller):
     step = __call__
 
     def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
-        """The python path (:meth:`Controller._step`), undone if its torque is not finite."""
+        """The python path (:meth:`Controller._step`), undone if its torque is not finite.
+
+        With a safety layer: its guard before the law and its shaping after (the kernels of
+        the compiled paths), and a bad measurement held.
+        """
+        safety = self.state.safety
+        if safety.on:
+            try:
+                qc, vc = self._checked(q, v, q_d, v_d, a_d)[:2]
+            except NonFiniteError:
+                return self._hold(q, v)
+            G = self.robot.gravity(qc)
+            w, cs = self.state.w, self.state.cs
+            if kernels().safety_guard(qc, vc, G, w, cs, *safety.args):
+                return self.state.tau.copy()
         saved = [a.copy() for a in self.state.args]
         observer = None if self.observer is None else copy.deepcopy(vars(self.observer))
         try:
-            return super()._step(q, v, q_d, v_d, a_d)
+            tau = super()._step(q, v, q_d, v_d, a_d)
         except NonFiniteError:  # the law's or the observer's result: undo both
             for buffer, before in zip(self.state.args, saved, strict=True):
                 buffer[...] = before
             if observer is not None:
                 vars(self.observer).update(observer)
+            if safety.on:
+                return self._hold(q, v)
             raise
+        if safety.on:
+            self.state.tau[:] = tau
+            kernels().safety_shape(qc, vc, G, w, cs, *safety.args)
+            tau = self.state.tau.copy()
+        return tau
+
+    def _hold(self, q, v) -> np.ndarray:
+        """The safety layer's answer to a measurement that is not finite (§8.5).
+
+        The last torque sent, for up to ``hold_periods`` periods in a row; then a fault:
+        gravity compensation at the last good measurement, within the effort limits.
+        """
+        sv, ss = self.state.safety.args
+        ss[SS_HELD] += 1.0
+        sv[SV_N_HOLD] += 1.0
+        if ss[SS_FAULT] == 0.0 and ss[SS_HELD] > ss[SS_HOLD_MAX]:
+            bad = [i for i, x in enumerate(np.ravel(np.asarray(v, dtype=float)))
+                   if not np.isfinite(x)] if np.size(v) == self.robot.nv else []
+            ss[SS_FAULT], ss[SS_FAULT_JOINT] = FAULT_MEASUREMENT, bad[0] if bad else 0
+            ss[SS_FAULT_SAMPLE] = ss[SS_COUNT]
+        if ss[SS_FAULT] != 0.0:
+            sv[SV_LAST] = np.clip(sv[SV_GRAV], -sv[SV_EFFORT], sv[SV_EFFORT])
+        ss[SS_COUNT] += 1.0
+        self.state.tau[:] = sv[SV_LAST]
+        return self.state.tau.copy()
+
+    @property
+    def fault(self) -> SafetyFault | None:
+        """The safety layer's fault since reset, or ``None`` (also without a layer)."""
+        ss = self.state.safety.ss
+        if ss[SS_FAULT] == 0.0:
+            return None
+        return SafetyFault(float(ss[SS_FAULT_SAMPLE]) * self.dt,
+                           self.robot.dof_joint_names[int(ss[SS_FAULT_JOINT])],
+                           FAULT_CAUSES[int(ss[SS_FAULT])])
+
+    def safety_report(self) -> dict:
+        """Interventions per kind and per joint since reset, and the fault (for metrics)."""
+        sv = self.state.safety.sv
+        names = self.robot.dof_joint_names
+        report = {kind: {name: int(n) for name, n in zip(names, sv[row], strict=True)}
+                  for kind, row in zip(INTERVENTIONS, (SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD),
+                                       strict=True)}
+        fault = self.fault
+        report["fault"] = None if fault is None else fault._asdict()
+        return report
 
     def _committed(self, ok: bool) -> None:
         """Raise NonFiniteTorqueError when a law kernel did not commit (python path)."""

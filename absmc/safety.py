@@ -1,0 +1,152 @@
+"""The safety layer between a controller and the actuators (docs/design.md §8.5).
+
+One value object, :class:`Safety`, configures every part; each part is optional:
+
+- effort saturation at the URDF's (or given) limits;
+- a per-joint torque-rate limit [N·m/s] (libfranka, for one, stops the robot above
+  1000 N·m/s), applied from the second torque after reset on;
+- a position guard: inside ``position_margin`` of a URDF limit and moving toward it, the
+  joint gets G − K_d q̇ (gravity compensation and damping: it is braked); past the limit,
+  a fault;
+- a velocity guard: |q̇_i| above its limit is a fault;
+- a measurement that is not finite (or makes the law overflow) holds the last torque sent
+  for ``hold_periods`` periods, then faults.
+
+In the fault state the controller sends G − K_d q̇ within the effort limits (G at the last
+good measurement when the measurement is not finite) until :meth:`Controller.reset`; the
+fault is recorded as a :class:`SafetyFault`. The layer runs inside the compiled step
+(:mod:`absmc.compiled.kernels`), so what it costs is a few comparisons per joint, and the
+observer takes the torque that was sent, not the law's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from absmc.errors import ConfigurationError
+
+if TYPE_CHECKING:  # type-only
+    from absmc.robot import Robot
+
+#: The causes of a fault, by the code the compiled layer records.
+FAULT_CAUSES = {1: "position limit reached", 2: "velocity above its guard",
+                3: "measurement not finite", 4: "control period late"}
+#: The interventions counted per joint, by their name in reports.
+INTERVENTIONS = ("saturated", "rate_limited", "position_guard", "held")
+
+
+class SafetyFault(NamedTuple):
+    """Why the safety layer stopped the controller.
+
+    Attributes:
+        time: When, in [s] since reset (periods × h).
+        joint: The joint at fault.
+        cause: What happened (:data:`FAULT_CAUSES`).
+    """
+
+    time: float
+    joint: str
+    cause: str
+
+    def __str__(self) -> str:
+        return f"safety fault at t = {self.time:.4f} s, joint {self.joint!r}: {self.cause}"
+
+
+@dataclass(frozen=True)
+class Safety:
+    """What the safety layer does; every part is optional (``None`` or ``False``: off).
+
+    Args:
+        effort_limit: ``True``: saturate at the robot's effort limits; one number or one
+            per joint [N·m]; ``False``/``None``: no saturation.
+        torque_rate_limit: Largest |dτ/dt| per joint [N·m/s], one number or one per joint.
+        position_margin: Width of the position guard inside the URDF limits [rad] (joints
+            with nq = nv only; a robot with continuous joints has no position guard).
+        velocity_limit: ``True``: the URDF's velocity limits; one number or one per joint
+            [rad/s]; a faster joint is a fault.
+        hold_periods: Periods a non-finite measurement is bridged by holding the last τ.
+        damping: K_d of the fault and brake torque G − K_d q̇ [N·m·s/rad], one number or
+            one per joint; by default 10 1/s × M_ii at the home configuration.
+
+    Raises:
+        ConfigurationError: A limit is not a positive number (or inf), a margin is
+            negative, ``hold_periods`` is not an integer ≥ 0.
+    """
+
+    effort_limit: bool | float | tuple[float, ...] | None = True
+    torque_rate_limit: float | tuple[float, ...] | None = None
+    position_margin: float | None = None
+    velocity_limit: bool | float | tuple[float, ...] | None = None
+    hold_periods: int = 5
+    damping: float | tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        for name in ("effort_limit", "torque_rate_limit", "velocity_limit", "damping"):
+            value = getattr(self, name)
+            if value is None or isinstance(value, bool):
+                continue
+            array = _numbers(value, name)
+            if not np.all(array > 0):
+                raise ConfigurationError(f"safety {name} = {value!r} must be > 0 (inf: none)")
+        if self.position_margin is not None and not (
+                np.isfinite(self.position_margin) and self.position_margin >= 0):
+            raise ConfigurationError(f"safety position_margin = {self.position_margin!r} must "
+                                     "be a finite number ≥ 0 [rad]")
+        if not (isinstance(self.hold_periods, (int, np.integer))
+                and not isinstance(self.hold_periods, bool) and self.hold_periods >= 0):
+            raise ConfigurationError(f"safety hold_periods = {self.hold_periods!r} must be an "
+                                     "integer ≥ 0")
+
+    def limits(self, robot: Robot, dt: float) -> dict[str, np.ndarray]:
+        """The per-joint arrays of the compiled layer for ``robot`` at period ``dt`` [s].
+
+        Raises:
+            ConfigurationError: A per-joint value has another length than nv.
+        """
+        n = robot.nv
+        inf = np.full(n, np.inf)
+        effort = _choice(self.effort_limit, robot.effort_limit, n, "effort_limit")
+        rate = _choice(self.torque_rate_limit, inf, n, "torque_rate_limit")
+        vmax = _choice(self.velocity_limit, robot.velocity_limit, n, "velocity_limit")
+        vmax = np.where(vmax > 0, vmax, np.inf)  # a URDF's 0 means none
+        lower, upper = -inf, inf.copy()
+        if self.position_margin is not None and robot.is_vector_space:
+            lower, upper = robot.lower_position_limit, robot.upper_position_limit
+        margin = np.full(n, 0.0 if self.position_margin is None else self.position_margin)
+        if self.damping is None:
+            damping = 10.0 * np.diag(robot.mass_matrix(robot.q_home))
+        else:
+            damping = _per_joint(self.damping, n, "damping")
+        return {"effort": effort, "step": rate * dt, "lower": lower, "upper": upper,
+                "margin": margin, "vmax": vmax, "damping": damping}
+
+
+def _choice(value, robots: np.ndarray, n: int, name: str) -> np.ndarray:
+    """A per-joint limit (nv,): ``True`` the robot's, ``None``/``False`` none, else given."""
+    if value is True:
+        return robots
+    if value is None or value is False:
+        return np.full(n, np.inf)
+    return _per_joint(value, n, name)
+
+
+def _numbers(value, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"safety {name} = {value!r} must be a number or numbers") from None
+    if array.ndim > 1 or array.size == 0 or np.any(np.isnan(array)):
+        raise ConfigurationError(f"safety {name} = {value!r} must be a number or a 1-D "
+                                 "sequence of numbers")
+    return array
+
+
+def _per_joint(value, n: int, name: str) -> np.ndarray:
+    array = _numbers(value, name)
+    if array.ndim == 1 and array.size != n:
+        raise ConfigurationError(f"safety {name} has {array.size} values but the robot has "
+                                 f"nv = {n} joints")
+    return np.broadcast_to(array, (n,)).astype(float)
