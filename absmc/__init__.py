@@ -3,6 +3,7 @@
 Yang, Li & Tan (SPIE 12506, 2022), for any URDF arm, on Pinocchio.
 """
 
+from absmc import loop
 from absmc.controllers import (
     ABSMC,
     CONTROLLERS,
@@ -88,6 +89,7 @@ __all__ = [
     "UnknownRobotError",
     "ViscousFriction",
     "load_robot",
+    "loop",
     "make_controller",
     "paper_disturbance",
     "paper_reference",

@@ -15,8 +15,12 @@ import numpy as np
 from absmc.disturbances import Disturbance, SumOfDisturbances, ViscousFriction
 from absmc.errors import DivergenceError, ShapeError
 
-#: Control periods sampled ahead at a time.
+#: Control periods sampled ahead at a time when the run's length is not known (or is longer
+#: than :data:`WHOLE_RUN`).
 BLOCK = 1000
+#: Runs up to this many periods are sampled ahead whole, at the first period (a paced loop
+#: then never stalls on a block).
+WHOLE_RUN = 100_000
 
 
 class Forcing:
@@ -92,7 +96,8 @@ class Forcing:
 
     def _sample_block(self, k: int) -> None:
         nv = len(self.joint_names)
-        end = k + BLOCK if self.end is None else min(k + BLOCK, self.end)
+        block = self.end if self.end is not None and self.end <= WHOLE_RUN else BLOCK
+        end = k + block if self.end is None else min(k + block, self.end)
         t_k = self.h * np.arange(k, end)
         hs = self.hs
         t_i = t_k[:, None] + (np.arange(self.substeps) * hs)[None, :]

@@ -21,7 +21,7 @@ FLOORS = [
      "absmc.disturbances", "absmc.sensors", "absmc.safety"),
     ("absmc.observers", "absmc.forcing"),
     ("absmc.controllers", "absmc.plants"),
-    ("absmc.simulate", "absmc.metrics"),
+    ("absmc.simulate", "absmc.metrics", "absmc.loop"),
     ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native"),
     ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info"),
     ("absmc.cli", "absmc"),
