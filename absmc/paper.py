@@ -21,7 +21,14 @@ from absmc.gains import Gains
 from absmc.metrics import Metrics, compute_metrics
 from absmc.observers.momentum import MomentumObserver
 from absmc.observers.ndo import lower_triangular_ones
-from absmc.output import prepare_out_dir, write_atomically, write_json, write_npz, write_text
+from absmc.output import (
+    RunFolder,
+    write_atomically,
+    write_json,
+    write_npz,
+    write_text,
+    writing,
+)
 from absmc.references import paper_reference
 from absmc.robot import Robot
 from absmc.simulate import SimulationResult, simulate
@@ -371,22 +378,30 @@ FIGURES = {
 }
 
 
-def write_paper_outputs(out_dir: str | Path, scenario: PaperScenario,
+def write_paper_outputs(out_dir: str | Path | RunFolder, scenario: PaperScenario,
                         results: dict[str, SimulationResult],
                         metrics: dict[str, Metrics] | None = None) -> dict[str, Path]:
     """Write metrics.json, comparison.md, the figures and run.npz into ``out_dir``.
 
     ``metrics`` are the runs' docs/design.md §6 metrics when the caller has them already.
 
-    An earlier absmc run's files there are deleted first, so the folder never mixes two
-    runs; metrics.json is written last, so its presence means the run's outputs are
-    complete.
+    The files replace an earlier ``absmc paper`` run in ``out_dir`` all at once, or, if
+    writing fails, not at all (:func:`~absmc.output.run_folder`); ``out_dir`` may also be
+    an open :class:`~absmc.output.RunFolder`, which then gets the files.
+
+    Returns:
+        Each file's path in the output folder.
 
     Raises:
-        OutputError: The folder cannot be written, or holds other files and no absmc run
-            (:func:`~absmc.output.prepare_out_dir`).
+        OutputError: The folder cannot be written, holds files absmc did not write or
+            another command's run, or another absmc run is writing it.
     """
-    out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
+    with writing(out_dir, "paper") as run:
+        return run.final(_write_paper_files(run.path, scenario, results, metrics))
+
+
+def _write_paper_files(out: Path, scenario: PaperScenario, results: dict[str, SimulationResult],
+                       metrics: dict[str, Metrics] | None) -> dict[str, Path]:
     if metrics is None:
         metrics = {name: compute_metrics(res) for name, res in results.items()}
     robot = Robot.paper()

@@ -22,7 +22,14 @@ from absmc.disturbances import Disturbance, paper_disturbance
 from absmc.errors import ConfigurationError, ReferenceLimitError
 from absmc.gains import Gains
 from absmc.metrics import Metrics, compute_metrics
-from absmc.output import prepare_out_dir, write_atomically, write_json, write_npz, write_text
+from absmc.output import (
+    RunFolder,
+    write_atomically,
+    write_json,
+    write_npz,
+    write_text,
+    writing,
+)
 from absmc.references import SinusoidReference
 from absmc.robot import Robot
 from absmc.sensors import IDEAL, Sensor
@@ -255,21 +262,33 @@ def observer_gain_summary(metrics: dict[str, Metrics]) -> str | None:
             f"±{ca.max():.3g} vs ±{cb.max():.3g} N·m (worst joint).")
 
 
-def write_track_outputs(out_dir: str | Path, robot: Robot, scenario: TrackScenario,
-                        setup: TrackSetup, gains: Gains, results: dict[str, SimulationResult],
+def write_track_outputs(out_dir: str | Path | RunFolder, robot: Robot,
+                        scenario: TrackScenario, setup: TrackSetup, gains: Gains,
+                        results: dict[str, SimulationResult],
                         metrics: dict[str, Metrics] | None = None) -> dict[str, Path]:
-    """Write metrics.json, summary.md, figures and run.npz; metrics.json last.
+    """Write metrics.json, summary.md, figures and run.npz into ``out_dir``.
 
     ``metrics`` are :func:`track_metrics` of the runs when the caller has them already.
 
-    An earlier absmc run's files in ``out_dir`` are deleted first, so the folder never
-    mixes two runs.
+    The files replace an earlier ``absmc track`` run in ``out_dir`` all at once, or, if
+    writing fails, not at all (:func:`~absmc.output.run_folder`); ``out_dir`` may also be
+    an open :class:`~absmc.output.RunFolder`, which then gets the files.
+
+    Returns:
+        Each file's path in the output folder.
 
     Raises:
-        OutputError: The folder cannot be written, or holds other files and no absmc run
-            (:func:`~absmc.output.prepare_out_dir`).
+        OutputError: The folder cannot be written, holds files absmc did not write or
+            another command's run, or another absmc run is writing it.
     """
-    out = prepare_out_dir(out_dir, clear=True)  # the earlier run's files go first
+    with writing(out_dir, "track") as run:
+        return run.final(_write_track_files(run.path, robot, scenario, setup, gains, results,
+                                            metrics))
+
+
+def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: TrackSetup,
+                       gains: Gains, results: dict[str, SimulationResult],
+                       metrics: dict[str, Metrics] | None) -> dict[str, Path]:
     if metrics is None:
         metrics = track_metrics(setup, results)
     paths = {}

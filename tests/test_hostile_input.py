@@ -11,7 +11,6 @@ import json
 import resource
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +29,7 @@ from absmc.errors import (
     RobotModelError,
     ShapeError,
 )
-from absmc.output import RUN_FILES, prepare_out_dir
+from absmc.output import MANIFEST, RUN_FILES, run_folder
 from absmc.references import FunctionReference
 from absmc.robot import ROBOTS_DIR, Robot, load_robot
 from absmc.track import TrackScenario, run_track, write_track_outputs
@@ -396,7 +395,8 @@ def test_out_under_a_regular_file(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     with pytest.raises(OutputError, match="cannot write to output folder"):
-        prepare_out_dir(blocker / "sub")
+        with run_folder(blocker / "sub", "paper"):
+            pass
     err = one_line_error(capsys, ["paper", "--duration", "0.05", "--out",
                                   str(blocker / "sub")], "cannot write to output folder")
     assert "Not a directory" in err
@@ -406,7 +406,8 @@ def test_out_under_a_regular_file(tmp_path, capsys):
 @pytest.mark.parametrize("where", ["/proc/absmc-out", "/proc/self/absmc-out"])
 def test_out_in_proc_cannot_be_written(where, capsys):
     with pytest.raises(OutputError, match="cannot write to output folder"):
-        prepare_out_dir(where)
+        with run_folder(where, "paper"):
+            pass
     one_line_error(capsys, ["paper", "--duration", "0.05", "--out", where],
                    "cannot write to output folder")
 
@@ -415,7 +416,8 @@ def test_out_that_is_a_file_is_refused(tmp_path):
     path = tmp_path / "metrics.json"
     path.write_text("{}")
     with pytest.raises(OutputError, match="exists and is not a folder"):
-        prepare_out_dir(path)
+        with run_folder(path, "paper"):
+            pass
 
 
 def test_folder_with_other_files_and_no_run_is_refused(tmp_path, capsys):
@@ -423,7 +425,8 @@ def test_folder_with_other_files_and_no_run_is_refused(tmp_path, capsys):
     (tmp_path / "data").mkdir()
     with pytest.raises(OutputError, match=r"not empty and holds no absmc run \(data, "
                        r"thesis.tex\)"):
-        prepare_out_dir(tmp_path, clear=True)
+        with run_folder(tmp_path, "paper"):
+            pass
     err = one_line_error(capsys, ["paper", "--duration", "0.05", "--out", str(tmp_path)],
                          "holds no absmc run")
     assert len(err.strip().splitlines()) == 1  # refused before the runs started
@@ -432,62 +435,64 @@ def test_folder_with_other_files_and_no_run_is_refused(tmp_path, capsys):
 
 
 def test_empty_and_new_folders_are_fine(tmp_path):
-    assert prepare_out_dir(tmp_path / "new" / "deep", clear=True).is_dir()
-    assert prepare_out_dir(tmp_path / "new" / "deep", clear=True) == tmp_path / "new" / "deep"
-    assert list((tmp_path / "new" / "deep").iterdir()) == []
+    deep = tmp_path / "new" / "deep"
+    with run_folder(deep, "paper") as run:
+        assert run.target == deep.resolve() and run.path.parent == run.target.parent
+        assert list(run.path.iterdir()) == []
+    assert [p.name for p in deep.iterdir()] == [MANIFEST]  # a run that wrote nothing
+    assert sorted(p.name for p in deep.parent.iterdir()) == ["deep"]  # nothing left beside
 
 
-def earlier_run(folder: Path) -> None:
-    """Files of an earlier absmc run (paper and track names), a crash leftover, and a note."""
-    folder.mkdir(exist_ok=True)
-    for name in ("metrics.json", "observer.png", "fig4_observer.png", "comparison.md",
-                 "replay.html"):
-        (folder / name).write_text("OLD")
-    (folder / ".errors.png.abc123.tmp").write_text("half")
-    (folder / "notes.txt").write_text("mine")
-
-
-def test_check_only_keeps_the_earlier_run(tmp_path):
-    earlier_run(tmp_path)
-    prepare_out_dir(tmp_path)  # what the command line does before the runs
-    assert (tmp_path / "metrics.json").read_text() == "OLD"
+def test_a_folder_an_older_absmc_wrote_is_refused_untouched(tmp_path, capsys):
+    """No manifest says absmc wrote them: files with absmc's names are kept, not replaced."""
+    for name in ("metrics.json", "comparison.md"):
+        (tmp_path / name).write_text("OLD")
+    err = one_line_error(capsys, ["paper", "--duration", "0.05", "--out", str(tmp_path)],
+                         "holds no absmc run")
+    assert f"no {MANIFEST} lists them" in err
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == {
+        "metrics.json": "OLD", "comparison.md": "OLD"}
 
 
 def test_new_run_replaces_the_earlier_one_without_mixing(tmp_path, short_track):
-    earlier_run(tmp_path)
+    write_track_outputs(tmp_path, *short_track)
+    manifest = json.loads((tmp_path / MANIFEST).read_text())
+    manifest["files"].append("observer.png")  # as if the earlier run had an observer
+    (tmp_path / MANIFEST).write_text(json.dumps(manifest))
+    (tmp_path / "observer.png").write_text("OLD")
     paths = write_track_outputs(tmp_path, *short_track)
     names = {p.name for p in tmp_path.iterdir()}
-    assert names == set(paths) | {"notes.txt"}  # only this run's files, and the user's
+    assert names == set(paths) | {MANIFEST}  # only this run's files
     assert "observer.png" not in names  # this run has no observer: the old one is gone
-    assert (tmp_path / "notes.txt").read_text() == "mine"
     assert json.loads((tmp_path / "metrics.json").read_text())["controllers"].keys() == {
         "absmc"}
     assert set(paths) <= RUN_FILES
+    assert all(p == tmp_path.resolve() / p.name for p in paths.values())
 
 
-def test_crash_mid_write_leaves_no_metrics_json(tmp_path, short_track, monkeypatch):
-    earlier_run(tmp_path)
+def test_crash_mid_write_keeps_the_earlier_run(tmp_path, short_track, monkeypatch):
+    out = tmp_path / "out"
+    write_track_outputs(out, *short_track)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def crash(*args, **kwargs):
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(figures, "torque_figure", crash)
     with pytest.raises(RuntimeError, match="disk on fire"):
-        write_track_outputs(tmp_path, *short_track)
-    names = {p.name for p in tmp_path.iterdir()}
-    assert "metrics.json" not in names  # neither the old one nor a new one
-    assert not any(n.endswith(".tmp") for n in names)
-    assert not names & {"observer.png", "fig4_observer.png", "comparison.md", "replay.html"}
-    assert "torques.png" not in names
+        write_track_outputs(out, *short_track)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the whole earlier run
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder, no lock
 
 
 def test_paper_command_twice_into_one_folder(tmp_path):
     out = tmp_path / "run"
+    assert main(["paper", "--duration", "0.05", "--momentum-observer", "--out", str(out)]) == 0
+    assert (out / "fig4_observer_gmo.png").exists()
     assert main(["paper", "--duration", "0.05", "--out", str(out)]) == 0
-    first = {p.name for p in out.iterdir()}
-    (out / "fig4_observer_gmo.png").write_text("OLD")  # as if an earlier run wrote it
-    assert main(["paper", "--duration", "0.05", "--out", str(out)]) == 0
-    assert {p.name for p in out.iterdir()} == first
+    names = {p.name for p in out.iterdir()}
+    assert "fig4_observer_gmo.png" not in names  # the earlier run's file is gone
+    assert names == set(json.loads((out / MANIFEST).read_text())["files"]) | {MANIFEST}
 
 
 def test_output_error_is_an_absmc_error():

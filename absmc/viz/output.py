@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from absmc.errors import OutputError
+from absmc.output import write_text
 from absmc.viz.browser import open_in_browser
 from absmc.viz.errors import ViewerServerError
 from absmc.viz.html import static_html
@@ -71,11 +72,9 @@ class ReplayOutput:
         text = self.to_html()
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, path)
         except OSError as exc:
             raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        write_text(path, text)
         self.html_path = path
         return path
 
