@@ -2,13 +2,17 @@
 
 ``absmc paper`` reproduces the paper's comparison; ``absmc track ROBOT`` runs any URDF
 arm; ``absmc info ROBOT`` describes one. Any absmc error ends the command with
-a one-line message on stderr and exit status 2, never a traceback.
+a one-line message on stderr and exit status 2, never a traceback. SIGINT, SIGTERM and
+SIGHUP stop it as Ctrl-C does: the viewer server and the Dask cluster are stopped, the
+outputs written so far stay, and the exit status is 128 + the signal's number.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -16,6 +20,55 @@ from pathlib import Path
 from absmc.errors import AbsmcError, ConfigurationError
 
 DEFAULT_OUT = Path("absmc-out")
+#: Signals that stop a command as Ctrl-C does (:class:`_StopSignals`); exit status 128 + n.
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+class _StopSignals:
+    """SIGINT, SIGTERM and SIGHUP as :class:`KeyboardInterrupt` while a command runs.
+
+    The handler raises KeyboardInterrupt in the main thread, so the command's ``finally``
+    blocks run: the viewer server and the Dask cluster are stopped, and outputs already
+    written stay as they are. A signal that comes while a KeyboardInterrupt is being
+    handled is only recorded, so it cannot cut that clean-up short. Some libraries swallow
+    a KeyboardInterrupt (trimesh's imports catch BaseException): :meth:`check` raises it
+    again at absmc's own checkpoints, and :func:`main` reports any recorded signal.
+    """
+
+    def __init__(self):
+        self.received: list[int] = []
+        self._active = False
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> _StopSignals:
+        self.received.clear()
+        self._active = True
+        if threading.current_thread() is threading.main_thread():
+            for name in STOP_SIGNALS:
+                number = getattr(signal, name, None)  # no SIGHUP on Windows
+                if number is not None:
+                    self._previous[number] = signal.signal(number, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._active = False
+        for number, handler in self._previous.items():
+            if handler is not None:  # None: a handler not set from Python
+                signal.signal(number, handler)
+        self._previous.clear()
+
+    def _handle(self, signum, frame) -> None:
+        self.received.append(signum)
+        if not isinstance(sys.exc_info()[1], KeyboardInterrupt):
+            raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if a stop signal came (and was swallowed) in this command."""
+        if self._active and self.received:
+            raise KeyboardInterrupt
+
+
+_stop = _StopSignals()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,6 +98,7 @@ class Progress:
 
     def __call__(self, name: str, fraction: float) -> None:
         """Report ``fraction`` done of run ``name``."""
+        _stop.check()
         now = time.perf_counter()
         if name != self._name:
             self._name, self._start, self._shown = name, now, -1
@@ -90,8 +144,41 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _whole_number(text: str, least: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number ≥ {least}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """A seed NumPy's ``default_rng`` takes: a whole number ≥ 0."""
+    return _whole_number(text, 0)
+
+
+def _non_negative_int(text: str) -> int:
+    return _whole_number(text, 0)
+
+
+def _positive_int(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def _scheduler(text: str) -> str:
+    """A Dask scheduler address, ``tcp://HOST:PORT``."""
+    from absmc.montecarlo import scheduler_address
+
+    try:
+        return scheduler_address(text)
+    except ConfigurationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _cmd_paper(args) -> int:
-    from absmc.output import prepare_out_dir
+    from absmc.output import run_folder
     from absmc.paper import (
         GMO_CONTROLLER,
         PAPER_CONTROLLERS,
@@ -101,34 +188,34 @@ def _cmd_paper(args) -> int:
         write_paper_outputs,
     )
 
-    out = args.out or DEFAULT_OUT / "paper"
+    out = args.out or _default_out("paper")
     if args.dt > args.duration:
         raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
     scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed)
     controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
-    prepare_out_dir(out)  # fail before the runs, not after
-    print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
-          f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}",
-          file=sys.stderr)
-    t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        results = run_paper(scenario, controllers, progress=Progress())
-    _print_warnings(caught)
-    from absmc.metrics import compute_metrics
-    from absmc.robot import Robot
+    with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
+        print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
+              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}",
+              file=sys.stderr)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = run_paper(scenario, controllers, progress=Progress())
+        _print_warnings(caught)
+        from absmc.metrics import compute_metrics
+        from absmc.robot import Robot
 
-    metrics = {name: compute_metrics(res) for name, res in results.items()}
-    paths = write_paper_outputs(out, scenario, results, metrics)
-    shown = _replay(args, Robot.paper(), results, Path(out))
-    paths["replay.html"] = shown.html_path
+        metrics = {name: compute_metrics(res) for name, res in results.items()}
+        paths = write_paper_outputs(run, scenario, results, metrics)
+        shown = _replay(args, Robot.paper(), results, run)
+        paths["replay.html"] = shown.html_path
     sys.stderr.flush()
     print()
     print(comparison_table(metrics))
     print()
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s; see {Path(out) / 'comparison.md'}", flush=True)
-    _serve(shown)
+    _serve(args, shown)
     return 0
 
 
@@ -141,20 +228,45 @@ def _print_warnings(caught) -> None:
             print(f"absmc: warning: {text}", file=sys.stderr)
 
 
-def _replay(args, robot, results, out: Path):
-    """Write DIR/replay.html (always) and, with --viz, start the live viewer."""
+def _default_out(name: str) -> Path:
+    """The default output folder ``DEFAULT_OUT/name``, ``name`` made one safe component.
+
+    Raises:
+        OutputError: A symlink takes that folder outside ``DEFAULT_OUT``.
+    """
+    from absmc.errors import OutputError
+    from absmc.output import safe_component
+
+    out = DEFAULT_OUT / safe_component(name)
+    if not out.resolve().is_relative_to(DEFAULT_OUT.resolve()):
+        raise OutputError(f"default output folder {out} is a link to {out.resolve()}, outside "
+                          f"{DEFAULT_OUT}/: pass --out to write there")
+    return out
+
+
+def _replay(args, robot, results, run):
+    """Write replay.html into the open run folder ``run``; return the scene.
+
+    The live viewer and the browser wait for the run folder to be in place (:func:`_serve`).
+    """
     from absmc import viz
 
-    return viz.replay(robot, list(results.values()), html_path=out / "replay.html",
-                      live=args.viz, open_browser=args.open,
-                      title=f"absmc {args.command} {robot.name}")
+    shown = viz.replay(robot, list(results.values()),
+                       title=f"absmc {args.command} {robot.name}")
+    shown.write_html(run.path / "replay.html")
+    shown.html_path = run.target / "replay.html"  # where it is once the run is in place
+    return shown
 
 
-def _serve(shown) -> None:
-    """With a live viewer: print its URL and serve until Ctrl-C."""
+def _serve(args, shown) -> None:
+    """With --viz or --open: show the replay; with a live viewer, serve until Ctrl-C."""
+    from absmc.viz.output import publish
+
     try:
+        publish(shown, live=args.viz, open_browser=args.open)
         if shown.url:
             print(f"live Meshcat viewer at {shown.url} (Ctrl-C to stop)", flush=True)
+            _stop.check()
             shown.wait()
     finally:
         shown.close()
@@ -172,12 +284,14 @@ def _load(args):
     joints = "default"
     if args.joints:
         joints = "all" if args.joints == "all" else [j.strip() for j in args.joints.split(",")]
-    return load_robot(args.robot, joints=joints, mount_fixed=args.mount_fixed)
+    robot = load_robot(args.robot, joints=joints, mount_fixed=args.mount_fixed)
+    _stop.check()  # a Ctrl-C that trimesh's import swallowed
+    return robot
 
 
 def _cmd_track(args) -> int:
     from absmc.gains import Gains
-    from absmc.output import prepare_out_dir
+    from absmc.output import run_folder
     from absmc.sensors import Sensor
     from absmc.track import (
         TrackScenario,
@@ -203,20 +317,23 @@ def _cmd_track(args) -> int:
                                  seed=args.seed, controllers=controllers, gains=gains,
                                  torque_limit=not args.no_torque_limit,
                                  mass_error=args.mass_error / 100.0, sensor=sensor)
-        out = args.out or DEFAULT_OUT / f"track-{robot.name}"
-        prepare_out_dir(out)
+        sensor.check_run(scenario.duration, scenario.dt)
+    out = args.out or _default_out(f"track-{robot.name}")  # the URDF's name: made safe
+    with run_folder(out, "track") as run:  # checked and locked before the runs, to the end
         print(f"absmc track {robot.name}: {robot.nv} controlled joints "
               f"({len(robot.locked_joints)} locked), {', '.join(controllers)}, "
               f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz"
               + (f", payload {scenario.payload_kg:g} kg in the plant" if scenario.payload_kg
                  else ""), file=sys.stderr)
         t0 = time.perf_counter()
-        setup, gains, results = run_track(robot, scenario, progress=Progress())
-    _print_warnings(caught)
-    metrics = track_metrics(setup, results)
-    paths = write_track_outputs(out, robot, scenario, setup, gains, results, metrics)
-    shown = _replay(args, robot, results, Path(out))
-    paths["replay.html"] = shown.html_path
+        with warnings.catch_warnings(record=True) as running:
+            warnings.simplefilter("always")
+            setup, gains, results = run_track(robot, scenario, progress=Progress())
+        _print_warnings(caught + running)
+        metrics = track_metrics(setup, results)
+        paths = write_track_outputs(run, robot, scenario, setup, gains, results, metrics)
+        shown = _replay(args, robot, results, run)
+        paths["replay.html"] = shown.html_path
     sys.stderr.flush()
     print()
     print(summary_table(robot, metrics, results))
@@ -225,7 +342,7 @@ def _cmd_track(args) -> int:
         print(note)
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s", flush=True)
-    _serve(shown)
+    _serve(args, shown)
     return 0
 
 
@@ -237,7 +354,7 @@ def _cmd_montecarlo(args) -> int:
         summary_table,
         write_outputs,
     )
-    from absmc.output import prepare_out_dir
+    from absmc.output import run_folder
 
     controllers = tuple(c.strip() for c in args.controller.split(","))
     config = MonteCarloConfig(robot=str(args.robot), trials=args.n, seed=args.seed,
@@ -252,15 +369,15 @@ def _cmd_montecarlo(args) -> int:
         warnings.simplefilter("always")
         _load(args)  # a bad robot fails here, in one line, not in every worker
     _print_warnings(caught)
-    out = args.out or DEFAULT_OUT / f"montecarlo-{Path(str(args.robot)).stem}"
-    prepare_out_dir(out)
-    where = args.scheduler or f"a local Dask cluster of {args.workers} processes"
-    print(f"absmc montecarlo {args.robot}: {config.trials} trials × {len(controllers)} "
-          f"controllers, {config.duration:g} s each, on {where}", file=sys.stderr)
-    t0 = time.perf_counter()
-    rows = run_sweep(config, scheduler=args.scheduler, workers=args.workers,
-                     progress=Progress())
-    paths = write_outputs(Path(out), config, rows)
+    out = args.out or _default_out(f"montecarlo-{Path(str(args.robot)).stem}")
+    with run_folder(out, "montecarlo") as run:  # checked and locked before the runs
+        where = args.scheduler or f"a local Dask cluster of {args.workers} processes"
+        print(f"absmc montecarlo {args.robot}: {config.trials} trials × {len(controllers)} "
+              f"controllers, {config.duration:g} s each, on {where}", file=sys.stderr)
+        t0 = time.perf_counter()
+        rows = run_sweep(config, scheduler=args.scheduler, workers=args.workers,
+                         progress=Progress())
+        paths = write_outputs(run, config, rows)
     sys.stderr.flush()
     print()
     print(summary_table(percentiles(rows, controllers)))
@@ -311,7 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "comparison.md, figures and run.npz.")
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT / 'paper'})")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the random disturbance (a whole number ≥ 0)")
     p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
     p.add_argument("--momentum-observer", action="store_true",
@@ -337,14 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: ndo_absmc,absmc)")
     p.add_argument("--gains", default=None,
                    help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random disturbance")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the random disturbance (a whole number ≥ 0)")
     p.add_argument("--no-torque-limit", action="store_true",
                    help="do not saturate at the URDF effort limits")
     _realism_arguments(p, mass_error=0.0, q_noise=0.0, v_noise=0.0)
     p.add_argument("--encoder-counts", type=int, default=0,
                    help="encoder counts per revolution (0: no quantisation)")
-    p.add_argument("--delay", type=int, default=0, metavar="STEPS",
-                   help="measurement delay in control periods")
+    p.add_argument("--delay", type=_non_negative_int, default=0, metavar="STEPS",
+                   help="measurement delay in control periods (shorter than the run)")
     _viz_arguments(p)
     p.set_defaults(func=_cmd_track)
 
@@ -357,12 +476,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/montecarlo-ROBOT)")
     p.add_argument("--duration", type=_positive_float, default=5.0, help="trial length [s]")
-    p.add_argument("--seed", type=int, default=0, help="seed of trial 0 (trial i: seed + i)")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of trial 0 (trial i: seed + i), a whole number ≥ 0")
     _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
     p.add_argument("--controller", default="ndo_absmc,absmc", help="controllers, comma-separated")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: a LocalCluster here)")
-    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    p.add_argument("--workers", type=_positive_int, default=2,
+                   help="LocalCluster worker processes (≥ 1)")
     p.set_defaults(func=_cmd_montecarlo)
 
     p = sub.add_parser("info", help="joints, limits, masses and default gains of a robot")
@@ -372,17 +493,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``absmc`` command; returns the exit status."""
+    """Entry point of the ``absmc`` command; returns the exit status.
+
+    0 on success; 2 after an absmc error or a bad argument (one line on stderr); 128 + n
+    after stop signal n (130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP), with the
+    clean-up done and the line ``absmc: interrupted``.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with _stop:
+            status = args.func(args)
     except AbsmcError as exc:
-        print(f"absmc: error: {exc}", file=sys.stderr)
-        return 2
+        if not _stop.received:
+            print(f"absmc: error: {exc}", file=sys.stderr)
+            return 2
     except KeyboardInterrupt:
-        print("absmc: interrupted", file=sys.stderr)
-        return 130
+        if not _stop.received:  # raised by other means than a signal
+            _stop.received.append(signal.SIGINT)
+    if _stop.received:
+        number = _stop.received[0]
+        how = "" if number == signal.SIGINT else f" ({signal.Signals(number).name})"
+        print(f"absmc: interrupted{how}", file=sys.stderr)
+        return 128 + number
+    return status
 
 
 def run() -> None:

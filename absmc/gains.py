@@ -158,7 +158,7 @@ class Gains:
         """Gains from ``"c1=4,k1=6,eta=10"`` (a value may be ``a:b:c`` per joint) over ``base``.
 
         Raises:
-            GainsError: Unknown name or a value that is not a number.
+            GainsError: Unknown name, a name given twice, or a value that is not a number.
         """
         names = {f.name for f in fields(cls)}
         changes = {}
@@ -168,6 +168,8 @@ class Gains:
             if not sep or key not in names:
                 raise GainsError(f"cannot read gain {item!r}: use name=value with name one of "
                                  f"{', '.join(sorted(names))}")
+            if key in changes:
+                raise GainsError(f"gain {key} given twice in {text!r}")
             try:
                 parts = [float(x) for x in value.split(":")]
             except ValueError:

@@ -5,26 +5,62 @@ Each trial i draws, from seed ``seed + i``: the plant's body masses and inertias
 random part of the disturbance (:func:`absmc.track.track_setup`), then runs every
 controller on the same draw. Trials run on a Dask distributed cluster: a
 ``LocalCluster`` of worker processes on this machine by default, or the scheduler at
-``tcp://HOST:PORT`` — the same code path either way.
+``tcp://HOST:PORT`` — the same code path either way. A URDF path is sent to the workers
+as an absolute path: they read the file (and its meshes) there, so a remote worker needs
+it at the same place, e.g. on a shared filesystem.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
+import logging
 import math
+import socket
+import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import numpy as np
 
-from absmc.errors import AbsmcError, ConfigurationError
-from absmc.output import prepare_out_dir, write_atomically, write_json, write_text
+from absmc.errors import AbsmcError, ConfigurationError, RobotModelError
+from absmc.output import RunFolder, write_atomically, write_json, write_text, writing
 
 #: Per-trial numbers (worst joint) kept in the table.
 METRICS = ("rms_error_rad", "settling_time_s", "chatter_amplitude_Nm", "max_abs_torque_Nm")
 PERCENTILES = (50, 95, 100)
+#: Longest wait for a remote scheduler to answer [s].
+CONNECT_TIMEOUT_S = 5.0
+#: Longest a sweep waits while its cluster has no worker [s]; a LocalCluster's nanny
+#: restarts a lost worker within a few seconds.
+NO_WORKER_TIMEOUT_S = 30.0
+#: How often a sweep waiting for trials checks its scheduler and workers [s].
+POLL_S = 0.5
+
+
+class ClusterError(AbsmcError, RuntimeError):
+    """A sweep's Dask cluster failed: scheduler lost, no worker left, or a trial killed."""
+
+
+def scheduler_address(text: str) -> str:
+    """``text``, checked to be a Dask scheduler address ``tcp://HOST:PORT``.
+
+    Raises:
+        ConfigurationError: It is not of that form.
+    """
+    parts = urlsplit(text)
+    try:
+        port = parts.port
+    except ValueError:  # not a number, or out of range
+        port = None
+    if (parts.scheme != "tcp" or not parts.hostname or not port or parts.path
+            or parts.query or parts.fragment):
+        raise ConfigurationError(f"scheduler {text!r} is not a Dask scheduler address: "
+                                 "expected tcp://HOST:PORT")
+    return text
 
 
 @dataclass(frozen=True)
@@ -54,14 +90,26 @@ class MonteCarloConfig:
     controllers: tuple[str, ...] = ("ndo_absmc", "absmc")
 
     def __post_init__(self):
+        from absmc.sensors import check_seed
+
         if int(self.trials) != self.trials or self.trials < 1:
             raise ConfigurationError(f"trials = {self.trials!r} must be a whole number ≥ 1")
+        check_seed(self.seed)
+
+
+def _is_path(spec: str) -> bool:
+    """Whether :func:`absmc.robot.load_robot` reads ``spec`` as a URDF path (its rule)."""
+    return bool(Path(spec).suffix) or "/" in spec
 
 
 @functools.lru_cache(maxsize=4)
 def _robot(spec: str):
     from absmc.robot import load_robot
 
+    if _is_path(spec) and not Path(spec).exists():
+        raise RobotModelError(
+            f"URDF file not found on {socket.gethostname()}, where this trial runs: {spec} "
+            "(Dask workers read the URDF at the path the client gave, made absolute)")
     return load_robot(spec)
 
 
@@ -70,6 +118,11 @@ def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
 
     A trial that diverges gives a row with ``diverged`` set and NaN metrics, not an
     exception, so one bad draw does not stop the sweep.
+
+    Raises:
+        ConfigurationError: The run is refused (e.g. too long to record); that is the same
+            for every trial, so it stops the sweep.
+        RobotModelError: The robot cannot be loaded here.
     """
     import warnings
 
@@ -98,6 +151,8 @@ def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
                        max_abs_torque_Nm=max(m.max_abs_torque_Nm),
                        torque_limit_violations=results[name].torque_limit_violations,
                        error="")
+        except ConfigurationError:
+            raise
         except AbsmcError as exc:
             row.update(diverged=True, settled=False, torque_limit_violations=-1,
                        error=str(exc), **{k: math.nan for k in METRICS})
@@ -106,45 +161,177 @@ def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
 
 
 def run_sweep(config: MonteCarloConfig, scheduler: str | None = None, workers: int = 2,
-              progress: Callable[[str, float], None] | None = None) -> list[dict]:
+              progress: Callable[[str, float], None] | None = None, *,
+              no_worker_timeout: float | None = None) -> list[dict]:
     """All trials on a Dask cluster, rows sorted by (trial, controller order).
 
     Args:
-        config: The sweep.
+        config: The sweep. A URDF path in ``config.robot`` is made absolute here.
         scheduler: ``tcp://HOST:PORT`` of a running Dask scheduler; a LocalCluster of
             ``workers`` processes bound to 127.0.0.1 when ``None``.
-        workers: Worker processes of the LocalCluster.
+        workers: Worker processes of the LocalCluster, ≥ 1.
         progress: Called with ("trials", fraction done).
+        no_worker_timeout: Give up after the cluster has had no worker this long [s];
+            ``NO_WORKER_TIMEOUT_S`` by default.
 
     Raises:
-        ConfigurationError: The scheduler cannot be reached.
+        ConfigurationError: A bad ``scheduler`` address or ``workers`` count, or the
+            scheduler cannot be reached within ``CONNECT_TIMEOUT_S``.
+        ClusterError: The scheduler was lost, the cluster had no worker for
+            ``no_worker_timeout`` seconds, or Dask gave up on a trial (it killed its
+            worker again and again).
     """
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    try:
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler, timeout="5s")
-    except OSError as exc:
-        raise ConfigurationError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-    try:
-        futures = client.map(run_trial, [config] * config.trials, range(config.trials),
-                             pure=False)
-        rows = []
-        for done, future in enumerate(as_completed(futures), start=1):
-            rows.extend(future.result())
-            if progress is not None:
-                progress("trials", done / config.trials)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ConfigurationError(f"workers = {workers!r} must be a whole number ≥ 1")
+    if scheduler is not None:
+        scheduler_address(scheduler)
+    if _is_path(config.robot):
+        config = replace(config, robot=str(Path(config.robot).resolve()))
+    with _quiet_dask():
+        cluster = None if scheduler is not None else _local_cluster()
+        try:
+            client = _client(scheduler or cluster)
+            try:
+                if cluster is not None:
+                    cluster.scale(int(workers))  # in the background: an interrupt stops them
+                rows = _gather(client, config, progress,
+                               NO_WORKER_TIMEOUT_S if no_worker_timeout is None
+                               else no_worker_timeout, scheduler or "of the local cluster")
+            finally:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
     order = {c: i for i, c in enumerate(config.controllers)}
     return sorted(rows, key=lambda r: (r["trial"], order[r["controller"]]))
+
+
+@contextlib.contextmanager
+def _quiet_dask():
+    """Keep Dask's log lines off stderr while a sweep runs: its failures raise here instead."""
+    import distributed  # noqa: F401  (sets up its loggers and their handlers)
+
+    handlers = {h for name in list(logging.root.manager.loggerDict)
+                if name.partition(".")[0] in ("distributed", "tornado")
+                for h in logging.getLogger(name).handlers}
+    levels = {h: h.level for h in handlers}
+    for h in handlers:
+        h.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for h, level in levels.items():
+            h.setLevel(level)
+
+
+def _local_cluster():
+    """A LocalCluster on 127.0.0.1 without workers yet: starting them may be interrupted."""
+    from distributed import LocalCluster
+
+    try:
+        return LocalCluster(n_workers=0, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address=None,
+                            silence_logs=logging.CRITICAL)
+    except OSError as exc:
+        raise ConfigurationError(f"cannot start a local Dask cluster: {exc}") from None
+
+
+def _client(scheduler):
+    """A Dask client of ``scheduler``: a LocalCluster or a ``tcp://HOST:PORT`` address."""
+    from distributed import Client
+
+    if not isinstance(scheduler, str):
+        return Client(scheduler)
+    _probe(scheduler)
+    try:
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+    except OSError as exc:  # refused, unresolvable host, timed out
+        raise ConfigurationError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    except Exception as exc:  # e.g. an HTTP server's reply read as a Dask frame length
+        raise ConfigurationError(f"{scheduler} does not answer as a Dask scheduler (reading "
+                                 f"its reply: {type(exc).__name__})") from None
+
+
+def _probe(scheduler: str) -> None:
+    """Check that ``scheduler`` accepts a connection and speaks first, as Dask's do.
+
+    distributed's own connect waits without limit for the greeting of a server that
+    accepts and stays silent; this waits at most ``CONNECT_TIMEOUT_S`` for each step.
+
+    Raises:
+        ConfigurationError: No connection, or no greeting, in time.
+    """
+    parts = urlsplit(scheduler)
+    try:
+        with socket.create_connection((parts.hostname, parts.port),
+                                      timeout=CONNECT_TIMEOUT_S) as conn:
+            greeting = conn.recv(1)
+    except TimeoutError:
+        raise ConfigurationError(f"cannot reach the Dask scheduler {scheduler}: no answer in "
+                                 f"{CONNECT_TIMEOUT_S:g} s") from None
+    except OSError as exc:  # refused, unresolvable host, unreachable network
+        raise ConfigurationError(f"cannot reach the Dask scheduler {scheduler}: "
+                                 f"{exc.strerror or exc}") from None
+    if not greeting:
+        raise ConfigurationError(f"{scheduler} closed the connection: it is not a Dask "
+                                 "scheduler")
+
+
+def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float,
+            scheduler: str) -> list[dict]:
+    """Every trial's rows, failing in bounded time when the cluster does."""
+    from distributed import CancelledError, wait
+
+    futures = client.map(run_trial, [config] * config.trials, range(config.trials),
+                         pure=False)
+    trial_of = {f.key: i for i, f in enumerate(futures)}
+    pending, rows, done_count = set(futures), [], 0
+    idle_since = None
+    while pending:
+        lost = f"lost the Dask scheduler {scheduler} ({done_count} of {config.trials} trials done)"
+        try:
+            done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        except CancelledError:  # the client lost the scheduler and cancelled every future
+            raise ClusterError(lost) from None
+        for future in done:
+            rows.extend(_rows(future, trial_of[future.key], scheduler))
+            done_count += 1
+            if progress is not None:
+                progress("trials", done_count / config.trials)
+        if done:
+            idle_since = None
+            continue
+        if client.status != "running":
+            raise ClusterError(lost)
+        try:
+            workers = client.nthreads(callback_timeout=CONNECT_TIMEOUT_S)
+        except OSError:  # also TimeoutError
+            raise ClusterError(lost) from None
+        if workers:
+            idle_since = None
+        elif idle_since is None:
+            idle_since = time.monotonic()
+        elif time.monotonic() - idle_since >= no_worker_timeout:
+            raise ClusterError(f"the Dask cluster has had no worker for {no_worker_timeout:g} s "
+                               f"({done_count} of {config.trials} trials done): its last "
+                               "worker died or none joined")
+    return rows
+
+
+def _rows(future, trial: int, scheduler: str) -> list[dict]:
+    """A finished trial's rows; Dask's own failures as :class:`ClusterError`."""
+    from distributed import CancelledError, KilledWorker
+
+    try:
+        return future.result()
+    except KilledWorker:
+        raise ClusterError(f"Dask gave up on trial {trial}: the workers running it died again "
+                           "and again (out of memory, or a crash in native code?)") from None
+    except CancelledError:
+        raise ClusterError(f"lost the Dask scheduler {scheduler} while trial {trial} "
+                           "ran") from None
 
 
 def percentiles(rows: list[dict], controllers: tuple[str, ...]) -> dict:
@@ -176,9 +363,26 @@ def summary_table(stats: dict) -> str:
     return "\n".join(rows)
 
 
-def write_outputs(out: Path, config: MonteCarloConfig, rows: list[dict]) -> dict[str, Path]:
-    """trials.csv, boxplot.png, summary.md and summary.json (last)."""
-    out = prepare_out_dir(out, clear=True)
+def write_outputs(out: str | Path | RunFolder, config: MonteCarloConfig,
+                  rows: list[dict]) -> dict[str, Path]:
+    """Write trials.csv, boxplot.png, summary.md and summary.json into ``out``.
+
+    The files replace an earlier ``absmc montecarlo`` run in ``out`` all at once, or, if
+    writing fails, not at all (:func:`~absmc.output.run_folder`); ``out`` may also be an
+    open :class:`~absmc.output.RunFolder`, which then gets the files.
+
+    Returns:
+        Each file's path in the output folder.
+
+    Raises:
+        OutputError: The folder cannot be written, holds files absmc did not write or
+            another command's run, or another absmc run is writing it.
+    """
+    with writing(out, "montecarlo") as run:
+        return run.final(_write_files(run.path, config, rows))
+
+
+def _write_files(out: Path, config: MonteCarloConfig, rows: list[dict]) -> dict[str, Path]:
     stats = percentiles(rows, config.controllers)
     paths = {}
     fields = list(rows[0])

@@ -3,6 +3,9 @@
 The default (:data:`IDEAL`) is the paper's clean case: the controller reads the plant's
 exact state at each sample. A :class:`Sensor` adds, in this order, position quantisation
 to encoder counts, seeded Gaussian noise on q and q̇, and a delay of whole control periods.
+A delay is at most :data:`MAX_DELAY_STEPS` periods, and shorter than the run
+(:meth:`Sensor.check_run`): a controller that waits longer than the run never sees a
+measurement of it.
 """
 
 from __future__ import annotations
@@ -15,6 +18,20 @@ import numpy as np
 from absmc.errors import ConfigurationError
 from absmc.robot import Robot
 
+#: Longest measurement delay [control periods] (10 s at 1 kHz).
+MAX_DELAY_STEPS = 10_000
+
+
+def check_seed(seed, name: str = "seed") -> int:
+    """``seed`` if it is a seed absmc takes: a whole number ≥ 0 (NumPy's ``default_rng``).
+
+    Raises:
+        ConfigurationError: It is not.
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigurationError(f"{name} = {seed!r} must be a whole number ≥ 0")
+    return seed
+
 
 @dataclass(frozen=True)
 class Sensor:
@@ -26,8 +43,9 @@ class Sensor:
         encoder_counts: Counts per revolution of revolute joints (0: no quantisation);
             positions are rounded to multiples of 2π / counts. Prismatic and continuous
             joints are not quantised.
-        delay_steps: Whole control periods between sampling and the controller seeing it.
-        seed: Seed of the noise.
+        delay_steps: Whole control periods between sampling and the controller seeing it,
+            at most :data:`MAX_DELAY_STEPS`.
+        seed: Seed of the noise, a whole number ≥ 0.
     """
 
     q_noise_std: float = 0.0
@@ -44,9 +62,25 @@ class Sensor:
         if int(self.encoder_counts) != self.encoder_counts or self.encoder_counts < 0:
             raise ConfigurationError(f"encoder_counts = {self.encoder_counts!r} must be a "
                                      "whole number ≥ 0")
-        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
+        if (int(self.delay_steps) != self.delay_steps
+                or not 0 <= self.delay_steps <= MAX_DELAY_STEPS):
             raise ConfigurationError(f"delay_steps = {self.delay_steps!r} must be a whole "
-                                     "number ≥ 0")
+                                     f"number in [0, {MAX_DELAY_STEPS}] [control periods]")
+        check_seed(self.seed, "sensor seed")
+
+    def check_run(self, duration: float, dt: float) -> None:
+        """Check that the delay is shorter than a run of ``duration`` [s] at period ``dt`` [s].
+
+        Raises:
+            ConfigurationError: The run has no more periods than the delay, so the
+                controller would see only the first measurement.
+        """
+        periods = int(round(duration / dt))  # as simulate() counts them
+        if self.delay_steps and self.delay_steps >= periods:
+            raise ConfigurationError(
+                f"delay of {self.delay_steps} control periods is not shorter than the run "
+                f"({periods} periods of {dt:g} s): the controller would never see a "
+                "measurement after the first")
 
     @property
     def ideal(self) -> bool:

@@ -182,6 +182,8 @@ def simulate(
     rec["q_ref"], rec["v_ref"], rec["a_ref"] = reference.sample(t_rec, model.nq, model.nv)
     q = model.check_q(rec["q_ref"][0] if q0 is None else q0, "q0").copy()
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
+    if sensor is not None:
+        sensor.check_run(duration, h)  # a delay the run is too short for
     stream = None if sensor is None or sensor.ideal else sensor.stream(model)
     controller.reset(q, v)
     plant.reset(q, v, periods=n_steps)

@@ -112,7 +112,8 @@ def test_a_huge_velocity_faults_at_the_velocity_guard(ur5):
     v = np.zeros(6)
     v[1] = 1e160  # would overflow the law: the guard catches it first
     tau = ctrl(Q0, v, Q0, z, z)
-    assert ctrl.fault.cause == "velocity above its guard" and ctrl.fault.joint == "shoulder_lift_joint"
+    assert ctrl.fault.cause == "velocity above its guard"
+    assert ctrl.fault.joint == "shoulder_lift_joint"
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= ur5.effort_limit)
 
 

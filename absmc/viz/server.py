@@ -4,7 +4,8 @@ meshcat 0.3.2 binds its ZeroMQ socket to 127.0.0.1 but its web server to every
 interface (``Application.listen(port)`` with no address). This module runs the
 same server with the web side bound to 127.0.0.1 too, on the first free port
 from the one asked for; ``python -m absmc.viz.server --port 7000`` starts it and
-prints ``zmq_url=...`` and ``web_url=...``.
+prints ``zmq_url=...`` and ``web_url=...``. The server stops by itself when the
+process that started it is gone.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ DEFAULT_PORT = 7000
 PORT_TRIES = 100
 #: Longest wait for the server to report its URLs [s].
 START_TIMEOUT = 15.0
+#: How often the server checks that the process that started it is still there [s].
+ORPHAN_CHECK_S = 1.0
 
 
 def port_is_free(port: int) -> bool:
@@ -110,10 +113,13 @@ def start_server(port: int = DEFAULT_PORT) -> MeshcatServer:
         raise ViewerServerError(f"cannot run the Meshcat server: {exc.strerror}") from None
     try:
         urls = _read_urls(process)
-    except ViewerServerError as exc:
+    except BaseException as exc:  # also KeyboardInterrupt: the child must not outlive us
         if process.poll() is None:
             process.kill()
         process.wait()
+        process.stdout.close()
+        if not isinstance(exc, ViewerServerError):
+            raise
         log.seek(0)
         lines = log.read().decode("utf-8", "replace").strip().splitlines()
         raise ViewerServerError(f"{exc} ({lines[-1].strip()})" if lines else str(exc)) from None
@@ -157,6 +163,7 @@ def connect(server: MeshcatServer):
 
 def main(argv: list[str] | None = None) -> None:
     """Run the server until interrupted (the child process's entry point)."""
+    import tornado.ioloop
     import tornado.web
     from meshcat.servers.zmqserver import (
         VIEWER_HTML,
@@ -184,6 +191,13 @@ def main(argv: list[str] | None = None) -> None:
     bridge = LoopbackBridge(host=HOST, port=free_port(args.port))
     print(f"zmq_url={bridge.zmq_url}", flush=True)
     print(f"web_url={bridge.web_url}", flush=True)
+    parent = os.getppid()
+
+    def stop_when_orphaned():  # the parent died without stopping us (e.g. SIGKILL)
+        if os.getppid() != parent:
+            bridge.ioloop.stop()
+
+    tornado.ioloop.PeriodicCallback(stop_when_orphaned, 1000 * ORPHAN_CHECK_S).start()
     with contextlib.suppress(KeyboardInterrupt):
         bridge.run()
 
