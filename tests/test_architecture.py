@@ -18,12 +18,12 @@ PACKAGE = ROOT / "absmc"
 FLOORS = [
     ("absmc.errors", "absmc.compiled", "absmc._native"),
     ("absmc.urdf", "absmc.joints", "absmc.robot", "absmc.gains", "absmc.references",
-     "absmc.disturbances", "absmc.sensors", "absmc.safety"),
+     "absmc.disturbances", "absmc.sensors", "absmc.safety", "absmc.trajectories"),
     ("absmc.observers", "absmc.forcing"),
     ("absmc.controllers", "absmc.plants"),
     ("absmc.simulate", "absmc.metrics", "absmc.loop"),
     ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native"),
-    ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info"),
+    ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info", "absmc.feasibility"),
     ("absmc.cli", "absmc"),
 ]
 
