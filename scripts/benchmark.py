@@ -229,6 +229,57 @@ def bench_robot(name: str, rounds: int) -> dict:
     return out
 
 
+def mujoco_ur5(rounds: int) -> dict:
+    """A 10 s UR5 run of ndo_absmc on the MuJoCo plant against MuJoCo's own stepping [s].
+
+    The bare side makes the same ``mj_step`` calls (substeps per period, from the same
+    model) with nothing else; both are timed in each of ``rounds`` rounds (at most 5), and
+    the ratio is the median of the per-round ratios. The track scenario's disturbance, 2
+    substeps, RK4.
+    """
+    try:
+        import mujoco
+    except ImportError:
+        return {"skipped": "mujoco is not installed (pip install 'absmc[mujoco]')"}
+    from absmc.plants.mujoco import MujocoPlant
+    from absmc.track import track_setup
+
+    robot = absmc.load_robot("ur5")
+    setup = track_setup(robot, 0, 10.0)
+    substeps = TrackScenario().substeps
+
+    def plant():
+        return MujocoPlant.from_robot(robot, 1e-3, disturbance=setup.disturbance,
+                                      substeps=substeps)
+
+    def run():
+        absmc.simulate(absmc.NDOABSMC(robot), setup.reference, duration=10.0,
+                       q0=setup.q0, plant=plant())
+
+    bare_plant = plant()
+    model, data = bare_plant.model, bare_plant.data
+
+    def bare():
+        mujoco.mj_resetData(model, data)
+        for _ in range(10000):
+            mujoco.mj_step(model, data, substeps)
+
+    run()
+    bare()
+    runs, bares = [], []
+    for _ in range(min(rounds, 5)):
+        t0 = time.perf_counter()
+        run()
+        t1 = time.perf_counter()
+        bare()
+        t2 = time.perf_counter()
+        runs.append(t1 - t0)
+        bares.append(t2 - t1)
+    return {"run_s": float(np.median(runs)), "bare_mj_step_s": float(np.median(bares)),
+            "run_over_bare": float(np.median(np.array(runs) / np.array(bares))),
+            "substeps": substeps}
+
+
 def startup_costs() -> dict:
     """``import absmc``, and a first controller's first step, numba's cache warm and cold [s]."""
     code = ("import time; t0 = time.perf_counter(); import absmc; t1 = time.perf_counter(); "
@@ -296,10 +347,13 @@ def main(argv=None) -> None:
     for name in ROBOTS:
         results.append(bench_robot(name, args.rounds))
         print(json.dumps(results[-1], indent=1), flush=True)
+    mj = mujoco_ur5(args.rounds)
+    print(f"mujoco: {json.dumps(mj)}", flush=True)
     startup = startup_costs()
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
-           "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb}
+           "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
+           "mujoco_ur5": mj}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))
@@ -317,6 +371,12 @@ def main(argv=None) -> None:
               f"compiled with the extension's call {r['compiled_passes_and_call_over_a']:.2f}, "
               f"kernel work {r['kernel_work_over_a']:.2f}, Python call and τ's copy {rest:.2f}; "
               f"without the extension (b) = {r['b_bindings_ndo_absmc_over_a']:.2f} (a)")
+    if "skipped" in mj:
+        print(f"MuJoCo plant: skipped ({mj['skipped']})")
+    else:
+        print(f"MuJoCo plant, 10 s UR5 run of ndo_absmc: {mj['run_s']:.2f} s, "
+              f"{mj['run_over_bare']:.2f} × the same mj_step calls bare "
+              f"({mj['bare_mj_step_s']:.2f} s)")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")
