@@ -37,6 +37,7 @@ from absmc.compiled.layout import (
     CS_VECTOR_SPACE,
     D_HAT,
     D_NEW,
+    D_OLD,
     DELTA,
     DZ1,
     ETA,
@@ -565,13 +566,16 @@ def _safety_shape(q, v, G, w, cs, sv, ss):
 
     Per joint: inside the position margin and moving toward the limit, G − K_d q̇ (oppose
     further motion); then saturation at the effort limit; then the rate limit from the τ
-    sent last (not at the first τ after reset). Each intervention is counted.
+    sent last (not at the first τ after reset). Each intervention is counted, and a joint
+    whose τ was changed keeps its D̂ of before this step (``w[D_OLD]``): the adaptive law
+    does not integrate an error the layer caused (conditional integration, no wind-up).
     """
     if ss[SS_ON] == 0.0:
         return
     tau = w[TAU]
     vector_space = cs[CS_VECTOR_SPACE] != 0.0
     has_last = ss[SS_HAS_LAST] != 0.0
+    limited = False
     for i in range(tau.shape[0]):
         t = tau[i]
         if vector_space:
@@ -589,8 +593,12 @@ def _safety_shape(q, v, G, w, cs, sv, ss):
             if abs(t - last) > step:
                 t = last + _clip(t - last, step)
                 sv[SV_N_RATE, i] += 1.0
+        limited = limited or t != tau[i]
         tau[i] = t
         sv[SV_LAST, i] = t
+    if limited:
+        for i in range(tau.shape[0]):
+            w[D_HAT, i] = w[D_OLD, i]
     ss[SS_HAS_LAST] = 1.0
     ss[SS_HELD] = 0.0  # a good measurement ends a run of held ones
     ss[SS_COUNT] += 1.0
@@ -620,6 +628,9 @@ def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss)
     if _safety_guard(q, v, G, w, cs, sv, ss):
         cs[CS_APPLIED] = 0.0
         return OK  # the fault torque, the law's state untouched
+    if ss[SS_ON] != 0.0:
+        for i in range(w.shape[1]):
+            w[D_OLD, i] = w[D_HAT, i]
     ok = _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
     cs[CS_APPLIED] = 0.0
     if not ok:

@@ -26,11 +26,12 @@ from absmc.errors import ShapeError
 # Controller work rows ``w`` (W_ROWS, nv): the gains, D̂, τ of the last step, the sliding
 # variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
 # C q̇, and this step's s, τ and D̂ before they are committed: a step whose result is not
-# finite leaves the state as it was), and the torque applied over the last period when the
-# caller gives it (else the observer takes the τ this controller commanded).
+# finite leaves the state as it was), the torque applied over the last period when the
+# caller gives it (else the observer takes the τ this controller commanded), and D̂ before
+# this step (the safety layer keeps it on the joints whose τ it limited: no wind-up).
 (C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW,
- TAU_APPLIED) = range(18)
-W_ROWS = TAU_APPLIED + 1
+ TAU_APPLIED, D_OLD) = range(19)
+W_ROWS = D_OLD + 1
 #: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
 GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
 

@@ -8,6 +8,8 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from absmc.compiled.layout import (
+    D_HAT,
+    D_OLD,
     FAULT_MEASUREMENT,
     SS_COUNT,
     SS_FAULT,
@@ -308,6 +310,7 @@ class CompiledController(Controller):
             w, cs = self.state.w, self.state.cs
             if kernels().safety_guard(qc, vc, G, w, cs, *safety.args):
                 return self.state.tau.copy()
+            w[D_OLD] = w[D_HAT]  # kept where the layer limits τ (no wind-up)
         saved = [a.copy() for a in self.state.args]
         observer = None if self.observer is None else copy.deepcopy(vars(self.observer))
         try:
