@@ -5,11 +5,27 @@ arm; ``absmc info ROBOT`` describes one. Any absmc error ends the command with
 a one-line message on stderr and exit status 2, never a traceback. SIGINT, SIGTERM and
 SIGHUP stop it as Ctrl-C does: the viewer server and the Dask cluster are stopped, the
 outputs written so far stay, and the exit status is 128 + the signal's number.
+
+The safety layer (docs/design.md §8.5, :class:`absmc.Safety`): ``absmc track`` runs every
+controller behind effort saturation at the URDF limits and a 1000 N·m/s torque-rate limit
+unless ``--no-safety``; ``absmc paper`` keeps the paper's case, no layer, unless a safety
+flag asks for a part (its layer then has no effort saturation: the paper's arm has no
+meaningful effort limits). ``--torque-rate-limit NMPS|none``, ``--position-margin RAD``,
+``--velocity-guard`` or ``--velocity-limit RADPS`` and ``--hold-periods K`` set the parts.
+The last lines on stdout give each controller's interventions (per kind, with the joint
+that had the most) and its fault. A run the layer faults ends at the fault; the command
+still writes its outputs (the summary says so), its last line names the fault, and its
+exit status is 3. ``absmc track --realtime`` then runs the first controller once more
+through :func:`absmc.loop.run_loop` at wall-clock rate and prints the loop's report
+(jitter and compute percentiles, late periods); that rehearsal writes nothing, and a fault
+in it (late periods in a row, or the safety layer's) is exit status 3 as well.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import signal
 import sys
 import threading
@@ -20,6 +36,13 @@ from pathlib import Path
 from absmc.errors import AbsmcError, ConfigurationError
 
 DEFAULT_OUT = Path("absmc-out")
+#: Exit status of a command whose run (or ``--realtime`` rehearsal) stopped on a fault.
+FAULT_STATUS = 3
+#: The safety flags, by the :class:`absmc.Safety` field each one sets.
+SAFETY_FLAGS = {"torque_rate_limit": "--torque-rate-limit",
+                "position_margin": "--position-margin",
+                "velocity_limit": "--velocity-guard/--velocity-limit",
+                "hold_periods": "--hold-periods"}
 #: Signals that stop a command as Ctrl-C does (:class:`_StopSignals`); exit status 128 + n.
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
@@ -167,6 +190,17 @@ def _positive_int(text: str) -> int:
     return _whole_number(text, 1)
 
 
+def _rate_limit(text: str) -> float:
+    """A torque-rate limit [N·m/s]: a finite number > 0, or ``none`` (returned as inf)."""
+    if text.strip().lower() == "none":
+        return math.inf
+    try:
+        return _positive_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0 or none"
+                                         ) from None
+
+
 def _scheduler(text: str) -> str:
     """A Dask scheduler address, ``tcp://HOST:PORT``."""
     from absmc.montecarlo import scheduler_address
@@ -184,6 +218,7 @@ def _cmd_paper(args) -> int:
         PAPER_CONTROLLERS,
         PaperScenario,
         comparison_table,
+        paper_metrics,
         run_paper,
         write_paper_outputs,
     )
@@ -191,7 +226,8 @@ def _cmd_paper(args) -> int:
     out = args.out or _default_out("paper")
     if args.dt > args.duration:
         raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
-    scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed)
+    scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed,
+                             safety=_paper_safety(args))
     controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
     with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
         print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
@@ -202,10 +238,9 @@ def _cmd_paper(args) -> int:
             warnings.simplefilter("always")
             results = run_paper(scenario, controllers, progress=Progress())
         _print_warnings(caught)
-        from absmc.metrics import compute_metrics
         from absmc.robot import Robot
 
-        metrics = {name: compute_metrics(res) for name, res in results.items()}
+        metrics = paper_metrics(results)
         paths = write_paper_outputs(run, scenario, results, metrics)
         shown = _replay(args, Robot.paper(), results, run)
         paths["replay.html"] = shown.html_path
@@ -215,8 +250,78 @@ def _cmd_paper(args) -> int:
     print()
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s; see {Path(out) / 'comparison.md'}", flush=True)
+    status = _end(_safety_lines(results))
     _serve(args, shown)
-    return 0
+    return status
+
+
+def _safety_parts(args) -> dict:
+    """The :class:`absmc.Safety` fields the safety flags give (a rate ``none``: ``None``)."""
+    parts = {}
+    if args.torque_rate_limit is not None:
+        rate = args.torque_rate_limit
+        parts["torque_rate_limit"] = None if math.isinf(rate) else rate
+    if args.position_margin is not None:
+        parts["position_margin"] = args.position_margin
+    if args.velocity_guard or args.velocity_limit is not None:
+        parts["velocity_limit"] = True if args.velocity_guard else args.velocity_limit
+    if args.hold_periods is not None:
+        parts["hold_periods"] = args.hold_periods
+    return parts
+
+
+def _paper_safety(args):
+    """``absmc paper``'s layer: ``None`` unless a flag asks for a part; no effort saturation.
+
+    ``--torque-rate-limit none`` alone asks for nothing (it is the default).
+    """
+    from absmc.safety import Safety
+
+    parts = {k: v for k, v in _safety_parts(args).items() if v is not None}
+    return Safety(effort_limit=False, **parts) if parts else None
+
+
+def _track_safety(args):
+    """``absmc track``'s layer: :data:`absmc.track.DEFAULT_SAFETY` with the flags' parts.
+
+    ``--no-torque-limit`` drops its effort saturation too; ``--no-safety`` drops the layer.
+
+    Raises:
+        ConfigurationError: ``--no-safety`` with another safety flag.
+    """
+    from absmc.track import DEFAULT_SAFETY
+
+    parts = _safety_parts(args)
+    if args.no_safety:
+        if parts:
+            raise ConfigurationError(f"--no-safety turns the safety layer off; drop "
+                                     f"{', '.join(SAFETY_FLAGS[k] for k in parts)}")
+        return None
+    return dataclasses.replace(DEFAULT_SAFETY, effort_limit=not args.no_torque_limit, **parts)
+
+
+def _safety_lines(results) -> list[str]:
+    """Print each run's safety line (stdout); return the faults, one phrase per run."""
+    from absmc.track import safety_line
+
+    faults = []
+    for name, res in results.items():
+        report = res.info.get("safety")
+        if report is not None:
+            print(safety_line(name, report))
+        if "safety_fault" in res.info:
+            faults.append(f"{name}: {res.info['safety_fault']}; the run ended there")
+    sys.stdout.flush()
+    return faults
+
+
+def _end(faults: list[str]) -> int:
+    """The exit status: 0, or :data:`FAULT_STATUS` after a last line naming the faults."""
+    if not faults:
+        return 0
+    print(f"absmc: exit status {FAULT_STATUS}: {'; '.join(faults)}; outputs written",
+          flush=True)
+    return FAULT_STATUS
 
 
 def _print_warnings(caught) -> None:
@@ -316,7 +421,8 @@ def _cmd_track(args) -> int:
         scenario = TrackScenario(duration=args.duration, dt=args.dt, payload_kg=args.payload,
                                  seed=args.seed, controllers=controllers, gains=gains,
                                  torque_limit=not args.no_torque_limit,
-                                 mass_error=args.mass_error / 100.0, sensor=sensor)
+                                 mass_error=args.mass_error / 100.0, sensor=sensor,
+                                 safety=_track_safety(args))
         sensor.check_run(scenario.duration, scenario.dt)
     out = args.out or _default_out(f"track-{robot.name}")  # the URDF's name: made safe
     with run_folder(out, "track") as run:  # checked and locked before the runs, to the end
@@ -342,8 +448,55 @@ def _cmd_track(args) -> int:
         print(note)
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s", flush=True)
+    faults = _safety_lines(results)
+    if args.realtime:
+        faults += _rehearse(robot, scenario, setup, gains)
+    status = _end(faults)
     _serve(args, shown)
-    return 0
+    return status
+
+
+def _rehearse(robot, scenario, setup, gains) -> list[str]:
+    """Run the scenario's first controller once more through :func:`absmc.loop.run_loop`.
+
+    On a :class:`~absmc.loop.SimulatedInterface` paced at wall-clock rate, with the plant,
+    reference, q0 and disturbance of :func:`absmc.track.run_track` (the exact state is
+    measured: no sensor model), for the scenario's duration. Prints the loop's report and
+    the layer's line (stdout); writes nothing.
+
+    Returns:
+        The faults, one phrase each: late periods in a row, the safety layer's.
+    """
+    from absmc.controllers import make_controller
+    from absmc.loop import SimulatedInterface, run_loop
+    from absmc.plants import PinocchioPlant
+    from absmc.track import plant_robot, safety_line
+
+    name = scenario.controllers[0]
+    print(f"  {'realtime':<13s} {name} through absmc.loop at wall-clock rate, "
+          f"{scenario.duration:g} s ...", file=sys.stderr, flush=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
+        plant = PinocchioPlant(plant_robot(robot, scenario) or robot.copy(), scenario.dt,
+                               disturbance=setup.disturbance, substeps=scenario.substeps,
+                               torque_limit=scenario.torque_limit)
+        arm = SimulatedInterface(plant, setup.q0,
+                                 periods=round(scenario.duration / scenario.dt))
+        report = run_loop(ctrl, setup.reference, arm, duration=scenario.duration)
+    _print_warnings(caught)
+    sys.stderr.flush()
+    print(f"realtime rehearsal of {name} through absmc.loop (not written):")
+    print(report.text())
+    faults = []
+    if ctrl.safety is not None:
+        print(safety_line(f"{name} (realtime)", ctrl.safety_report()))
+        if ctrl.fault is not None:
+            faults.append(f"realtime {name}: {ctrl.fault}")
+    if report.fault is not None:
+        faults.append(f"realtime {name}: {report.fault}; the loop stopped")
+    sys.stdout.flush()
+    return faults
 
 
 def _cmd_montecarlo(args) -> int:
@@ -417,6 +570,37 @@ def _realism_arguments(p, *, mass_error: float, q_noise: float, v_noise: float) 
                    help=f"std of the velocity measurement noise [rad/s] (default {v_noise:g})")
 
 
+def _safety_arguments(p, *, track: bool) -> None:
+    """The safety-layer flags (docs/design.md §8.5) of ``absmc track`` or ``absmc paper``."""
+    if track:
+        rate = "default 1000; none: no rate limit"
+        intro = ("the safety layer: effort saturation and a 1000 N·m/s rate limit by default; "
+                 "a fault ends the run, exit status 3")
+    else:
+        rate = "default none"
+        intro = ("the safety layer: none by default (the paper's case); any of these adds "
+                 "one, without effort saturation (the paper's arm has no meaningful effort "
+                 "limits); a fault ends the run, exit status 3")
+    g = p.add_argument_group("safety layer", intro)
+    g.add_argument("--torque-rate-limit", type=_rate_limit, default=None, metavar="NMPS",
+                   help=f"largest |dτ/dt| per joint [N·m/s], a number > 0 or none ({rate})")
+    g.add_argument("--position-margin", type=_non_negative_float, default=None, metavar="RAD",
+                   help="brake a joint moving toward its URDF position limit within RAD of "
+                        "it; past the limit: a fault")
+    vel = g.add_mutually_exclusive_group()
+    vel.add_argument("--velocity-guard", action="store_true",
+                     help="a joint faster than its URDF velocity limit is a fault")
+    vel.add_argument("--velocity-limit", type=_positive_float, default=None, metavar="RADPS",
+                     help="a joint faster than RADPS [rad/s] is a fault")
+    g.add_argument("--hold-periods", type=_non_negative_int, default=None, metavar="K",
+                   help="a non-finite measurement holds the last torque for up to K periods, "
+                        "then faults (default 5)")
+    if track:
+        g.add_argument("--no-safety", action="store_true",
+                       help="no safety layer (the plant still saturates at the effort limits "
+                            "unless --no-torque-limit)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``absmc`` argument parser."""
     parser = _Parser(prog="absmc", description="Adaptive backstepping sliding mode control "
@@ -436,6 +620,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add a fourth run, ndo_absmc_gmo: NDO + ABSMC with the generalised "
                         "momentum observer instead of the NDO (K_O = rate of the NDO's "
                         "slowest mode; not in the paper)")
+    _safety_arguments(p, track=False)
     _viz_arguments(p)
     p.set_defaults(func=_cmd_paper)
 
@@ -458,12 +643,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0,
                    help="seed of the random disturbance (a whole number ≥ 0)")
     p.add_argument("--no-torque-limit", action="store_true",
-                   help="do not saturate at the URDF effort limits")
+                   help="do not saturate at the URDF effort limits (neither the plant nor "
+                        "the safety layer)")
     _realism_arguments(p, mass_error=0.0, q_noise=0.0, v_noise=0.0)
     p.add_argument("--encoder-counts", type=int, default=0,
                    help="encoder counts per revolution (0: no quantisation)")
     p.add_argument("--delay", type=_non_negative_int, default=0, metavar="STEPS",
                    help="measurement delay in control periods (shorter than the run)")
+    _safety_arguments(p, track=True)
+    p.add_argument("--realtime", action="store_true",
+                   help="then run the first controller once more through absmc.loop at "
+                        "wall-clock rate and print its jitter percentiles (nothing written)")
     _viz_arguments(p)
     p.set_defaults(func=_cmd_track)
 
@@ -495,7 +685,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``absmc`` command; returns the exit status.
 
-    0 on success; 2 after an absmc error or a bad argument (one line on stderr); 128 + n
+    0 on success; 2 after an absmc error or a bad argument (one line on stderr); 3 when
+    a run (or the ``--realtime`` rehearsal) stopped on a fault, the outputs written and the
+    last line on stdout naming the fault; 128 + n
     after stop signal n (130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP), with the
     clean-up done and the line ``absmc: interrupted``.
     """

@@ -4,10 +4,16 @@
 comparison.md, the figures and run.npz. A fourth run, :data:`GMO_CONTROLLER` (NDO + ABSMC
 with the NDO replaced by the generalised momentum observer, docs/design.md §3), can be added
 (``absmc paper --momentum-observer``); the paper has no numbers for it.
+
+The paper's case has no safety layer; :attr:`PaperScenario.safety` adds one (``absmc paper
+--torque-rate-limit ...``) in front of every controller. The arm's URDF efforts (200 N·m)
+are placeholders the paper does not give, so ``absmc paper`` builds its layer without
+effort saturation. A run the layer faults ends at the fault and gets no §6 metrics.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +24,7 @@ from absmc import figures
 from absmc.controllers import NDOABSMC, Controller, make_controller
 from absmc.disturbances import paper_disturbance
 from absmc.gains import Gains
-from absmc.metrics import Metrics, compute_metrics
+from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
 from absmc.observers.momentum import MomentumObserver
 from absmc.observers.ndo import lower_triangular_ones
 from absmc.output import (
@@ -31,7 +37,9 @@ from absmc.output import (
 )
 from absmc.references import paper_reference
 from absmc.robot import Robot
+from absmc.safety import Safety
 from absmc.simulate import SimulationResult, simulate
+from absmc.track import safety_markdown
 
 #: The three methods of the paper's comparison, in its order.
 PAPER_CONTROLLERS = ("smc", "absmc", "ndo_absmc")
@@ -67,6 +75,8 @@ class PaperScenario:
         q0: Initial configuration [rad].
         seed: Seed of the smooth random part w(t) of the disturbance.
         gains: Shared gains of the three methods.
+        safety: The safety layer every controller runs behind (:class:`~absmc.Safety`);
+            ``None`` (the paper's case): none.
     """
 
     duration: float = 10.0
@@ -75,10 +85,11 @@ class PaperScenario:
     q0: tuple[float, float] = (0.1, 0.1)
     seed: int = 0
     gains: Gains = field(default_factory=Gains.paper)
+    safety: Safety | None = None
 
     def to_dict(self) -> dict:
-        """The scenario as JSON-ready facts."""
-        return {
+        """The scenario as JSON-ready facts (``safety`` only when there is a layer)."""
+        facts = {
             "robot": "robots/two_link_paper.urdf (m1 = m2 = 1 kg, l1 = l2 = 1 m, g = 9.8)",
             "reference": "q_d1 = q_d2 = 0.2 sin(0.35 pi t) rad",
             "disturbance": "d = -1.5 dq + 2 sin(t) + w(t) per joint; w: 5 seeded sinusoids, "
@@ -91,6 +102,9 @@ class PaperScenario:
             "plant_integration": f"RK4 with Pinocchio ABA, {self.substeps} substeps per period",
             "observer": "discrete NDO, momentum form K = (I + hL)^-1 hL (docs/design.md §3)",
         }
+        if self.safety is not None:
+            facts["safety"] = dataclasses.asdict(self.safety)
+        return facts
 
 
 def momentum_observer_gain(robot: Robot, eps: float, dt: float, samples: int = 400) -> float:
@@ -139,15 +153,17 @@ def paper_controller(name: str, robot: Robot, scenario: PaperScenario) -> Contro
             its ``name`` is set to :data:`GMO_CONTROLLER` so its results are labelled
             apart from the NDO's.
         robot: The controller's model.
-        scenario: The scenario.
+        scenario: The scenario; the controller runs behind its safety layer, if any.
 
     Raises:
         ConfigurationError: Unknown name.
     """
     if name != GMO_CONTROLLER:
-        return make_controller(name, robot, scenario.gains, scenario.dt)
+        return make_controller(name, robot, scenario.gains, scenario.dt,
+                               safety=scenario.safety)
     observer = MomentumObserver(scenario_momentum_gain(scenario), scenario.dt)
-    ctrl = NDOABSMC(robot, scenario.gains, scenario.dt, observer=observer)
+    ctrl = NDOABSMC(robot, scenario.gains, scenario.dt, observer=observer,
+                    safety=scenario.safety)
     ctrl.name = GMO_CONTROLLER
     return ctrl
 
@@ -178,6 +194,15 @@ def run_paper(scenario: PaperScenario | None = None,
     return results
 
 
+def paper_metrics(results: dict[str, SimulationResult]) -> dict[str, Metrics]:
+    """docs/design.md §6 metrics of each run that the safety layer did not fault.
+
+    A faulted run ended at the fault; the metrics are defined over the whole run.
+    """
+    return {name: compute_metrics(res) for name, res in results.items()
+            if "safety_fault" not in res.info}
+
+
 def max_inverse_inertia_disturbance(robot: Robot, result: SimulationResult) -> np.ndarray:
     """sup_k |M⁻¹(q_k) d_k| per joint [rad/s²]: what a switching gain must dominate."""
     return np.max(np.abs([robot.inverse_mass_matrix(q) @ d
@@ -186,19 +211,27 @@ def max_inverse_inertia_disturbance(robot: Robot, result: SimulationResult) -> n
 
 def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResult],
                      metrics: dict[str, Metrics]) -> dict:
-    """The content of metrics.json."""
+    """The content of metrics.json.
+
+    With a safety layer, each controller's entry has ``safety`` (the layer's report) and,
+    when it faulted, ``safety_fault`` (and no §6 metrics: ``metrics`` leaves it out).
+    """
     controllers = {}
-    for name, m in metrics.items():
+    for name, res in results.items():
         entry = {"gains": scenario.gains.to_dict()}
-        entry.update(m.to_dict())
+        if name in metrics:
+            entry.update(metrics[name].to_dict())
         entry["paper_reported"] = PAPER_REPORTED.get(name)
-        entry["observer_condition_held"] = results[name].info.get("observer_condition_held")
+        entry["observer_condition_held"] = res.info.get("observer_condition_held")
+        for key in ("safety", "safety_fault"):
+            if key in res.info:
+                entry[key] = res.info[key]
         if name == GMO_CONTROLLER:
             k_o = scenario_momentum_gain(scenario)
             entry["observer"] = {
                 "type": "generalised momentum observer, exact discrete form (docs/design.md §3); "
                         "replaces the NDO, so gains.eps is not used by this run",
-                "K_O_per_s": [k_o] * len(m.settling_time_s),
+                "K_O_per_s": [k_o] * res.v.shape[1],
                 "K_O_rule": "rate of the NDO's slowest mode along the reference: min over "
                             "q_d(t) and eig(eps X M^-1) of ln|1 + h lambda| / h",
             }
@@ -403,7 +436,7 @@ def write_paper_outputs(out_dir: str | Path | RunFolder, scenario: PaperScenario
 def _write_paper_files(out: Path, scenario: PaperScenario, results: dict[str, SimulationResult],
                        metrics: dict[str, Metrics] | None) -> dict[str, Path]:
     if metrics is None:
-        metrics = {name: compute_metrics(res) for name, res in results.items()}
+        metrics = paper_metrics(results)
     robot = Robot.paper()
     margin = max_inverse_inertia_disturbance(robot, next(iter(results.values())))
     paths = {}
@@ -424,11 +457,15 @@ def _write_paper_files(out: Path, scenario: PaperScenario, results: dict[str, Si
         paths["fig4_observer_gmo.png"] = write_atomically(
             out / "fig4_observer_gmo.png",
             lambda p: figures.observer_figure(results[GMO_CONTROLLER], p))
-    tol = np.asarray(next(iter(metrics.values())).position_tolerance_rad)
+    # the metrics' settling band; the reference's when every run faulted
+    tol = (np.asarray(next(iter(metrics.values())).position_tolerance_rad) if metrics
+           else SETTLING_FRACTION * paper_reference().amplitude)
     paths["errors.png"] = write_atomically(out / "errors.png",
                                   lambda p: figures.error_figure(results, tol, p))
-    paths["comparison.md"] = write_text(out / "comparison.md",
-                                        comparison_markdown(scenario, metrics, margin))
+    comparison = comparison_markdown(scenario, metrics, margin)
+    if scenario.safety is not None:
+        comparison += "\n".join([*safety_markdown(scenario.safety, results), ""])
+    paths["comparison.md"] = write_text(out / "comparison.md", comparison)
     paths["metrics.json"] = write_json(out / "metrics.json",
                                        metrics_document(scenario, results, metrics))
     return paths

@@ -3,7 +3,12 @@
 Per-joint sinusoids about a home pose inside the position limits (amplitude 0.2 rad,
 prismatic joints 10 % of their range, ω = 0.35π rad/s as in the paper) from an initial
 offset of 0.1 rad (prismatic 5 % of range), under the paper's disturbance pattern scaled
-to each joint's inertia, with torque saturation at the URDF effort limits.
+to each joint's inertia, with torque saturation at the URDF effort limits. Every
+controller runs behind the scenario's safety layer when it has one (docs/design.md §8.5;
+``absmc track`` gives it :data:`DEFAULT_SAFETY`, effort saturation and a 1000 N·m/s
+torque-rate limit; the library's :class:`TrackScenario` has none unless asked); its
+interventions go into metrics.json and summary.md, and a run the layer faults ends at the
+fault and gets no §6 metrics (they are defined over the whole run).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from absmc.controllers import CONTROLLERS, make_controller
 from absmc.disturbances import Disturbance, paper_disturbance
 from absmc.errors import ConfigurationError, ReferenceLimitError
 from absmc.gains import Gains
-from absmc.metrics import Metrics, compute_metrics
+from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
 from absmc.output import (
     RunFolder,
     write_atomically,
@@ -32,6 +37,7 @@ from absmc.output import (
 )
 from absmc.references import SinusoidReference
 from absmc.robot import Robot
+from absmc.safety import Safety, SafetyFault
 from absmc.sensors import IDEAL, Sensor
 from absmc.simulate import SimulationResult, simulate
 
@@ -42,6 +48,12 @@ PRISMATIC_AMPLITUDE = 0.10  # fraction of the joint's range
 PRISMATIC_OFFSET = 0.05
 #: Joint inertia at which the disturbance has the paper's size [kg·m²].
 DISTURBANCE_INERTIA = 3.0
+#: The safety layer of the ``absmc track`` command by default: saturation at the URDF effort
+#: limits and a torque-rate limit of 1000 N·m/s per joint (libfranka's own limit).
+DEFAULT_SAFETY = Safety(effort_limit=True, torque_rate_limit=1000.0)
+#: How reports name each kind of intervention, in the order they list them.
+INTERVENTION_LABELS = {"rate_limited": "rate-limited", "saturated": "saturated",
+                       "position_guard": "position guard", "held": "held"}
 
 
 class EffortLimitWarning(UserWarning):
@@ -83,6 +95,9 @@ class TrackScenario:
         mass_error: Each plant body's mass and inertia scaled by a factor from
             [1 − X, 1 + X], drawn from ``seed`` (:meth:`Robot.perturbed`); 0: none.
         sensor: What the controller measures (:class:`~absmc.sensors.Sensor`).
+        safety: The safety layer every controller runs behind (:class:`~absmc.Safety`), or
+            ``None`` (the default; the command line's default is :data:`DEFAULT_SAFETY`).
+            It comes before the plant's own saturation (``torque_limit``), which stays.
     """
 
     duration: float = 10.0
@@ -95,6 +110,7 @@ class TrackScenario:
     torque_limit: bool = True
     mass_error: float = 0.0
     sensor: Sensor = IDEAL
+    safety: Safety | None = None
 
     def __post_init__(self):
         unknown = [c for c in self.controllers if c not in CONTROLLERS]
@@ -110,6 +126,8 @@ class TrackScenario:
         if not (np.isfinite(self.mass_error) and 0 <= self.mass_error < 1):
             raise ConfigurationError(
                 f"mass error = {100 * self.mass_error:g} % must be in [0, 100) %")
+        if self.safety is not None and not isinstance(self.safety, Safety):
+            raise ConfigurationError(f"safety = {self.safety!r} must be an absmc.Safety or None")
 
 
 def _joint_slices(robot: Robot):
@@ -186,18 +204,30 @@ def unlimited_effort_joints(robot: Robot) -> list[str]:
     return [robot.dof_joint_names[i] for i in range(robot.nv) if not np.isfinite(lim[i])]
 
 
-def run_track(robot: Robot, scenario: TrackScenario,
-              progress: Callable[[str, float], None] | None = None
-              ) -> tuple[TrackSetup, Gains, dict[str, SimulationResult]]:
-    """Run each controller of the scenario on ``robot`` (plant: robot + payload).
+def plant_robot(robot: Robot, scenario: TrackScenario) -> Robot | None:
+    """The simulated arm of a track run: ``robot`` with the scenario's mass error and payload.
 
-    Warns (EffortLimitWarning) once if some joints have no effort limit.
+    Returns:
+        ``None`` when the scenario has neither (the plant is then a copy of ``robot``).
     """
-    setup = track_setup(robot, scenario.seed, scenario.duration)
-    gains = scenario.gains or Gains.for_robot(robot)
     plant = robot.perturbed(scenario.mass_error, scenario.seed) if scenario.mass_error else None
     if scenario.payload_kg > 0:
         plant = (plant or robot).with_payload(scenario.payload_kg)
+    return plant
+
+
+def run_track(robot: Robot, scenario: TrackScenario,
+              progress: Callable[[str, float], None] | None = None
+              ) -> tuple[TrackSetup, Gains, dict[str, SimulationResult]]:
+    """Run each controller of the scenario on ``robot`` (plant: :func:`plant_robot`).
+
+    Each controller runs behind ``scenario.safety``; a run the layer faults ends at the fault
+    (its result's ``info["safety_fault"]``). Warns (EffortLimitWarning) once if some joints
+    have no effort limit.
+    """
+    setup = track_setup(robot, scenario.seed, scenario.duration)
+    gains = scenario.gains or Gains.for_robot(robot)
+    plant = plant_robot(robot, scenario)
     free = unlimited_effort_joints(robot)
     if scenario.torque_limit and free:
         warnings.warn(f"effort limits of {len(free)} joint(s) ({', '.join(free[:4])}"
@@ -212,7 +242,7 @@ def run_track(robot: Robot, scenario: TrackScenario,
                       "tracking loss there", EffortLimitWarning, stacklevel=2)
     results = {}
     for name in scenario.controllers:
-        ctrl = make_controller(name, robot, gains, scenario.dt)
+        ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
         report = None if progress is None else (lambda f, n=name: progress(n, f))
         results[name] = simulate(ctrl, setup.reference, duration=scenario.duration,
                                  disturbance=setup.disturbance, q0=setup.q0, plant=plant,
@@ -224,9 +254,83 @@ def run_track(robot: Robot, scenario: TrackScenario,
 
 def track_metrics(setup: TrackSetup, results: dict[str, SimulationResult]
                   ) -> dict[str, Metrics]:
-    """docs/design.md §6 metrics of each run, with the reference's own amplitudes."""
+    """docs/design.md §6 metrics of each run, with the reference's own amplitudes.
+
+    A run the safety layer faulted is left out: it ended at the fault, and the metrics are
+    defined over the whole run (settling until the end, the second half as steady window).
+    """
     vel = setup.amplitude * OMEGA
-    return {n: compute_metrics(r, setup.amplitude, vel) for n, r in results.items()}
+    return {n: compute_metrics(r, setup.amplitude, vel) for n, r in results.items()
+            if "safety_fault" not in r.info}
+
+
+def safety_description(safety: Safety) -> str:
+    """What the layer ``safety`` does, in a few words (for a summary)."""
+    effort = safety.effort_limit
+    parts = ["effort saturation at the URDF limits" if effort is True
+             else f"effort saturation at {effort} N·m" if effort else "no effort saturation"]
+    if safety.torque_rate_limit is not None:
+        parts.append(f"torque rate ≤ {safety.torque_rate_limit} N·m/s")
+    if safety.position_margin is not None:
+        parts.append(f"position guard {safety.position_margin} rad inside the limits")
+    vmax = safety.velocity_limit
+    if vmax is True:
+        parts.append("velocity guard at the URDF limits")
+    elif vmax:
+        parts.append(f"velocity guard at {vmax} rad/s")
+    parts.append(f"a non-finite measurement held for up to {safety.hold_periods} periods")
+    return "; ".join(parts)
+
+
+def _worst(counts: dict[str, int]) -> tuple[int, str, int]:
+    """Total over the joints, the joint with the most, and its count."""
+    joint = max(counts, key=counts.get)
+    return sum(counts.values()), joint, counts[joint]
+
+
+def _count(counts: dict[str, int], label: str | None = None) -> str:
+    """``12 rate-limited (elbow_joint 9)``; without ``label``: ``12 (elbow_joint 9)``."""
+    total, joint, most = _worst(counts)
+    head = f"{total} {label}" if label else str(total)
+    return f"{head} ({joint} {most})" if total else head
+
+
+def safety_line(name: str, report: dict) -> str:
+    """One line on the interventions and the fault in ``report`` of controller ``name``.
+
+    ``report`` is a :meth:`~absmc.controllers.CompiledController.safety_report`; the line
+    reads e.g. ``ndo_absmc: safety: 12 rate-limited (elbow_joint 9), 0 saturated, 0
+    position guard, 0 held; no fault``: periods in which the layer changed a joint's
+    torque, summed over the joints, with the joint that had the most.
+    """
+    counts = ", ".join(_count(report[kind], label) for kind, label in INTERVENTION_LABELS.items())
+    fault = report["fault"]
+    return f"{name}: safety: {counts}; {'no fault' if fault is None else SafetyFault(**fault)}"
+
+
+def safety_markdown(safety: Safety, results: dict[str, SimulationResult]) -> list[str]:
+    """The safety section of a summary: the layer, its interventions per kind, the faults.
+
+    Every result must come from a controller with that layer (``info["safety"]``).
+    """
+    lines = ["## Safety layer", "",
+             f"{safety_description(safety)} (docs/design.md §8.5). Periods in which the "
+             "layer changed a joint's torque, summed over the joints (the joint with the "
+             "most):", "",
+             "| controller | " + " | ".join(INTERVENTION_LABELS.values()) + " | fault |",
+             "|---|" + "---|" * (len(INTERVENTION_LABELS) + 1)]
+    faults = []
+    for name, res in results.items():
+        report = res.info["safety"]
+        cells = [_count(report[kind]) for kind in INTERVENTION_LABELS]
+        fault = report["fault"]
+        cells.append("none" if fault is None else
+                     f"t = {fault['time']:.4f} s, {fault['joint']}: {fault['cause']}")
+        lines.append(f"| {name} | {' | '.join(cells)} |")
+        if fault is not None:
+            faults.append(f"- {name}: {res.info['safety_fault']}; the run ended there, so it "
+                          "has no metrics above (they are defined over the whole run).")
+    return lines + ([""] + faults if faults else [])
 
 
 def summary_table(robot: Robot, metrics: dict[str, Metrics],
@@ -269,6 +373,9 @@ def write_track_outputs(out_dir: str | Path | RunFolder, robot: Robot,
     """Write metrics.json, summary.md, figures and run.npz into ``out_dir``.
 
     ``metrics`` are :func:`track_metrics` of the runs when the caller has them already.
+    With a safety layer, each controller's entry in metrics.json has ``safety`` (its
+    :meth:`~absmc.controllers.CompiledController.safety_report`) and, when it faulted,
+    ``safety_fault`` (and no §6 metrics); summary.md gets a table of the interventions.
 
     The files replace an earlier ``absmc track`` run in ``out_dir`` all at once, or, if
     writing fails, not at all (:func:`~absmc.output.run_folder`); ``out_dir`` may also be
@@ -299,7 +406,7 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
     shown = figures.first_joints(results, figures.MAX_JOINTS_SHOWN)
     paths["errors.png"] = write_atomically(
         out / "errors.png", lambda p: figures.error_figure(
-            shown, np.array(metrics[next(iter(metrics))].position_tolerance_rad), p))
+            shown, SETTLING_FRACTION * setup.amplitude, p))
     paths["torques.png"] = write_atomically(out / "torques.png",
                                             lambda p: figures.torque_figure(shown, p))
     observed = [r for r in shown.values() if not np.all(np.isnan(r.d_hat))]
@@ -310,13 +417,19 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
     note = observer_gain_summary(metrics)
     if note:
         summary += [note, ""]
+    if scenario.safety is not None:
+        summary += [*safety_markdown(scenario.safety, results), ""]
     paths["summary.md"] = write_text(out / "summary.md", "\n".join(summary))
     controllers = {}
-    for name, m in metrics.items():
+    for name, res in results.items():
         entry = {"gains": gains.to_dict()}
-        entry.update(m.to_dict())
-        entry["torque_limit_violations"] = results[name].torque_limit_violations
-        entry["observer_condition_held"] = results[name].info.get("observer_condition_held")
+        if name in metrics:
+            entry.update(metrics[name].to_dict())
+        entry["torque_limit_violations"] = res.torque_limit_violations
+        entry["observer_condition_held"] = res.info.get("observer_condition_held")
+        for key in ("safety", "safety_fault"):
+            if key in res.info:
+                entry[key] = res.info[key]
         controllers[name] = entry
     doc = {
         "robot": robot.name,
@@ -330,6 +443,7 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
             "substeps": scenario.substeps, "payload_kg": scenario.payload_kg,
             "seed": scenario.seed, "torque_limit": scenario.torque_limit,
             "mass_error": scenario.mass_error, "sensor": dataclasses.asdict(scenario.sensor),
+            "safety": None if scenario.safety is None else dataclasses.asdict(scenario.safety),
             "reference": "per-joint q_d = home ⊕ A sin(0.35 π t)",
             "amplitude": setup.amplitude.tolist(), "q0": setup.q0.tolist(),
             "center": setup.reference.center.tolist(),

@@ -114,6 +114,7 @@ def no_parsing(monkeypatch):
         raise AssertionError("the file reached a full XML parser")
 
     monkeypatch.setattr(ElementTree, "parse", forbidden)
+    monkeypatch.setattr(ElementTree, "fromstring", forbidden)  # absmc.urdf parses bytes
     monkeypatch.setattr(yourdfpy.URDF, "load", forbidden)
 
 
