@@ -19,6 +19,19 @@ exit status is 3. ``absmc track --realtime`` then runs the first controller once
 through :func:`absmc.loop.run_loop` at wall-clock rate and prints the loop's report
 (jitter and compute percentiles, late periods); that rehearsal writes nothing, and a fault
 in it (late periods in a row, or the safety layer's) is exit status 3 as well.
+
+Plants: ``--plant mujoco`` runs ``absmc track`` or ``absmc paper`` on the same URDF in
+MuJoCo; ``absmc track ROBOT --plant FILE.xml`` on a user's MJCF (``--joint-map
+ctrl=mjcf,...`` for renamed joints, ``--replace-actuators`` to drop its servos,
+``--mount-fixed`` for a free root). metrics.json and the summary name the plant.
+
+Trajectories: ``absmc track`` follows ``--to Q1,...,Qn`` (a time-optimal jerk-limited move
+from home), ``--waypoints FILE`` (one through the file's positions, from home) or
+``--trajectory FILE`` (a timed CSV/NPZ file) instead of its sinusoids, joined from rest at
+home; it refuses an infeasible one (exit status 2, the report's first line) unless
+``--allow-infeasible``. ``absmc check ROBOT FILE`` prints the feasibility report of what
+``absmc track`` would run and writes feasibility.png: exit status 0 when feasible, 1 when
+not, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -43,6 +56,11 @@ SAFETY_FLAGS = {"torque_rate_limit": "--torque-rate-limit",
                 "position_margin": "--position-margin",
                 "velocity_limit": "--velocity-guard/--velocity-limit",
                 "hold_periods": "--hold-periods"}
+#: Default limits of ``--to`` and ``--waypoints`` moves (velocity: the URDF's limits).
+DEFAULT_MAX_ACCELERATION = 2.0  # rad/s² or m/s²
+DEFAULT_MAX_JERK = 20.0  # rad/s³ or m/s³
+#: Exit status of ``absmc check`` for an infeasible trajectory.
+INFEASIBLE_STATUS = 1
 #: Signals that stop a command as Ctrl-C does (:class:`_StopSignals`); exit status 128 + n.
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
@@ -227,11 +245,12 @@ def _cmd_paper(args) -> int:
     if args.dt > args.duration:
         raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
     scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed,
-                             safety=_paper_safety(args))
+                             safety=_paper_safety(args), plant=_plant_spec(args))
     controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
     with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
         print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
-              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}",
+              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}"
+              + ("" if scenario.plant is None else f", plant {scenario.plant.describe()}"),
               file=sys.stderr)
         t0 = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
@@ -394,6 +413,102 @@ def _load(args):
     return robot
 
 
+def _plant_spec(args):
+    """The :class:`absmc.track.MujocoSpec` of ``--plant`` (and its MJCF flags), or ``None``.
+
+    Raises:
+        ConfigurationError: ``--plant`` is neither ``mujoco`` nor an ``.xml`` file, or an MJCF
+            flag comes without an MJCF.
+    """
+    from absmc.track import MujocoSpec
+
+    mjcf_flags = [flag for flag, given in (("--joint-map", getattr(args, "joint_map", None)),
+                                           ("--replace-actuators",
+                                            getattr(args, "replace_actuators", False)))
+                  if given]
+    if args.plant is None or args.plant == "mujoco":
+        if mjcf_flags:
+            raise ConfigurationError(f"{' and '.join(mjcf_flags)} apply to an MJCF plant: "
+                                     "--plant FILE.xml")
+        return None if args.plant is None else MujocoSpec()
+    if Path(args.plant).suffix.lower() != ".xml":
+        raise ConfigurationError(f"--plant {args.plant!r}: give 'mujoco' (the same URDF in "
+                                 "MuJoCo) or an MJCF file (.xml)")
+    from absmc.plants.mujoco import parse_joint_map
+
+    joint_map = parse_joint_map(args.joint_map) if args.joint_map else {}
+    return MujocoSpec(Path(args.plant), tuple(joint_map.items()),
+                      replace_actuators=args.replace_actuators, mount_fixed=args.mount_fixed)
+
+
+def _target(text: str, robot):
+    """The configuration (nq,) of ``--to``: one joint position per controlled joint.
+
+    Raises:
+        ConfigurationError: Not numbers, or not one per controlled joint.
+    """
+    import numpy as np
+
+    from absmc.trajectories import JointChart
+
+    try:
+        theta = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise ConfigurationError(f"--to {text!r}: give numbers separated by commas") from None
+    if theta.shape != (robot.nv,) or not np.isfinite(theta).all():
+        raise ConfigurationError(f"--to has {theta.size} finite number(s); {robot.name} has "
+                                 f"{robot.nv} controlled joints "
+                                 f"({', '.join(robot.dof_joint_names)})")
+    return JointChart.of(robot).configs(theta[None])[0]
+
+
+def _move(robot, targets, args):
+    """A :class:`absmc.trajectories.RuckigMove` from home through ``targets`` (K, nq)."""
+    import numpy as np
+
+    from absmc.trajectories import RuckigMove
+
+    home = robot.q_home
+    if np.allclose(targets[0], home, rtol=0.0, atol=1e-12):  # a file that starts at home
+        targets = targets[1:]
+    return RuckigMove(np.vstack([home[None], targets]), robot,
+                      max_acceleration=args.max_acceleration, max_jerk=args.max_jerk,
+                      dt=args.dt)
+
+
+def _trajectory(args, robot):
+    """The trajectory ``--to``, ``--waypoints`` or ``--trajectory`` gives, or ``None``."""
+    from absmc.trajectories import load_trajectory, load_waypoints
+
+    if args.trajectory is not None:
+        return load_trajectory(args.trajectory, robot)
+    if args.waypoints is not None:
+        return _move(robot, load_waypoints(args.waypoints, robot), args)
+    if args.to is not None:
+        return _move(robot, _target(args.to, robot)[None], args)
+    return None
+
+
+def _check_feasible(robot, scenario, allow: bool) -> None:
+    """Refuse the scenario's trajectory if infeasible; with ``allow``, warn and go on.
+
+    Raises:
+        ConfigurationError: The report's first line, when infeasible and not ``allow``.
+    """
+    from absmc.feasibility import check
+    from absmc.track import trajectory_setup
+
+    setup = trajectory_setup(robot, scenario.trajectory, scenario.seed, scenario.duration)
+    report = check(robot, setup.reference, payload=scenario.payload_kg, dt=scenario.dt)
+    if report.ok:
+        return
+    if not allow:
+        raise ConfigurationError(f"{report.headline()} (absmc check prints the report; "
+                                 "--allow-infeasible runs it anyway)")
+    print(f"absmc: warning: {report.headline()}; running it (--allow-infeasible)",
+          file=sys.stderr)
+
+
 def _cmd_track(args) -> int:
     from absmc.gains import Gains
     from absmc.output import run_folder
@@ -418,23 +533,37 @@ def _cmd_track(args) -> int:
         sensor = Sensor(q_noise_std=args.q_noise, v_noise_std=args.v_noise,
                         encoder_counts=args.encoder_counts, delay_steps=args.delay,
                         seed=args.seed + 1)
-        scenario = TrackScenario(duration=args.duration, dt=args.dt, payload_kg=args.payload,
+        trajectory = _trajectory(args, robot)
+        duration = args.duration or (10.0 if trajectory is None else trajectory.duration + 1.0)
+        scenario = TrackScenario(duration=duration, dt=args.dt, payload_kg=args.payload,
                                  seed=args.seed, controllers=controllers, gains=gains,
                                  torque_limit=not args.no_torque_limit,
                                  mass_error=args.mass_error / 100.0, sensor=sensor,
-                                 safety=_track_safety(args))
+                                 safety=_track_safety(args), trajectory=trajectory,
+                                 plant=_plant_spec(args))
         sensor.check_run(scenario.duration, scenario.dt)
+        if trajectory is not None:
+            _check_feasible(robot, scenario, args.allow_infeasible)
+        if scenario.plant is not None:  # a model that does not match fails here, in one line
+            scenario.plant.build(robot, scenario.dt, disturbance=None,
+                                 substeps=scenario.substeps, torque_limit=scenario.torque_limit,
+                                 payload=scenario.payload_kg)
     out = args.out or _default_out(f"track-{robot.name}")  # the URDF's name: made safe
     with run_folder(out, "track") as run:  # checked and locked before the runs, to the end
         print(f"absmc track {robot.name}: {robot.nv} controlled joints "
               f"({len(robot.locked_joints)} locked), {', '.join(controllers)}, "
-              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz"
+              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, plant "
+              f"{scenario.plant_name()}"
               + (f", payload {scenario.payload_kg:g} kg in the plant" if scenario.payload_kg
-                 else ""), file=sys.stderr)
+                 else "")
+              + ("" if trajectory is None else f", {type(trajectory).__name__} from home"),
+              file=sys.stderr)
         t0 = time.perf_counter()
         with warnings.catch_warnings(record=True) as running:
             warnings.simplefilter("always")
-            setup, gains, results = run_track(robot, scenario, progress=Progress())
+            setup, gains, results = run_track(
+                robot, scenario, progress=Progress(),
+                notes=lambda line: print(f"  {'plant':<13s} {line}", file=sys.stderr))
         _print_warnings(caught + running)
         metrics = track_metrics(setup, results)
         paths = write_track_outputs(run, robot, scenario, setup, gains, results, metrics)
@@ -469,8 +598,8 @@ def _rehearse(robot, scenario, setup, gains) -> list[str]:
     """
     from absmc.controllers import make_controller
     from absmc.loop import SimulatedInterface, run_loop
-    from absmc.plants import PinocchioPlant
-    from absmc.track import plant_robot, safety_line
+    from absmc.plants import PinocchioPlant, Plant
+    from absmc.track import safety_line, scenario_plant
 
     name = scenario.controllers[0]
     print(f"  {'realtime':<13s} {name} through absmc.loop at wall-clock rate, "
@@ -478,9 +607,11 @@ def _rehearse(robot, scenario, setup, gains) -> list[str]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
-        plant = PinocchioPlant(plant_robot(robot, scenario) or robot.copy(), scenario.dt,
-                               disturbance=setup.disturbance, substeps=scenario.substeps,
-                               torque_limit=scenario.torque_limit)
+        plant = scenario_plant(robot, scenario, setup)
+        if not isinstance(plant, Plant):
+            plant = PinocchioPlant(plant or robot.copy(), scenario.dt,
+                                   disturbance=setup.disturbance, substeps=scenario.substeps,
+                                   torque_limit=scenario.torque_limit)
         arm = SimulatedInterface(plant, setup.q0,
                                  periods=round(scenario.duration / scenario.dt))
         report = run_loop(ctrl, setup.reference, arm, duration=scenario.duration)
@@ -537,6 +668,29 @@ def _cmd_montecarlo(args) -> int:
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
+
+
+def _cmd_check(args) -> int:
+    from absmc.feasibility import check, feasibility_figure
+    from absmc.output import run_folder, write_atomically
+    from absmc.track import trajectory_setup
+    from absmc.trajectories import load_trajectory, load_waypoints
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = _load(args)
+        trajectory = (_move(robot, load_waypoints(args.file, robot), args) if args.waypoints
+                      else load_trajectory(args.file, robot))
+        reference = trajectory_setup(robot, trajectory).reference
+        report = check(robot, reference, payload=args.payload, dt=args.dt)
+    _print_warnings(caught)
+    out = args.out or _default_out(f"check-{robot.name}")
+    with run_folder(out, "check") as run:
+        write_atomically(run.path / "feasibility.png",
+                         lambda p: feasibility_figure(report, p))
+    print(report.text())
+    print(f"wrote feasibility.png to {Path(out)}/", flush=True)
+    return 0 if report.ok else INFEASIBLE_STATUS
 
 
 def _cmd_info(args) -> int:
@@ -601,6 +755,46 @@ def _safety_arguments(p, *, track: bool) -> None:
                             "unless --no-torque-limit)")
 
 
+def _plant_arguments(p) -> None:
+    """``absmc track``'s plant flags (``--mount-fixed`` also fixes an MJCF's free root)."""
+    g = p.add_argument_group("plant", "the simulated arm: Pinocchio's by default")
+    g.add_argument("--plant", default=None, metavar="mujoco|FILE.xml",
+                   help="mujoco: the same URDF in MuJoCo; FILE.xml: a MuJoCo model (MJCF) "
+                        "whose joints match the controller's by name")
+    g.add_argument("--joint-map", default=None, metavar="CTRL=MJCF,...",
+                   help="MJCF joints named differently, e.g. shoulder=j1,elbow=j2")
+    g.add_argument("--replace-actuators", action="store_true",
+                   help="remove the MJCF's servos on controlled joints (τ applied as joint "
+                        "force, limited by their force range)")
+
+
+def _move_limit_arguments(p) -> None:
+    p.add_argument("--max-acceleration", type=_positive_float,
+                   default=DEFAULT_MAX_ACCELERATION, metavar="RADPS2",
+                   help="acceleration limit of --to/--waypoints moves [rad/s²] "
+                        f"(default {DEFAULT_MAX_ACCELERATION:g})")
+    p.add_argument("--max-jerk", type=_positive_float, default=DEFAULT_MAX_JERK,
+                   metavar="RADPS3", help="jerk limit of --to/--waypoints moves [rad/s³] "
+                   f"(default {DEFAULT_MAX_JERK:g})")
+
+
+def _trajectory_arguments(p) -> None:
+    """``absmc track``'s trajectory flags, in place of its sinusoids."""
+    g = p.add_argument_group("trajectory", "instead of the sinusoids, from rest at home; an "
+                             "infeasible one is refused (exit status 2)")
+    which = g.add_mutually_exclusive_group()
+    which.add_argument("--to", default=None, metavar="Q1,...,QN",
+                       help="time-optimal jerk-limited move from home to these joint "
+                            "positions [rad or m], at the URDF velocity limits")
+    which.add_argument("--waypoints", type=Path, default=None, metavar="FILE",
+                       help="such a move from home through a waypoints file (.csv or .npz)")
+    which.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
+                       help="a timed trajectory file (.csv or .npz), joined from home")
+    _move_limit_arguments(g)
+    g.add_argument("--allow-infeasible", action="store_true",
+                   help="run a trajectory over the limits anyway (a warning line)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``absmc`` argument parser."""
     parser = _Parser(prog="absmc", description="Adaptive backstepping sliding mode control "
@@ -620,6 +814,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add a fourth run, ndo_absmc_gmo: NDO + ABSMC with the generalised "
                         "momentum observer instead of the NDO (K_O = rate of the NDO's "
                         "slowest mode; not in the paper)")
+    p.add_argument("--plant", choices=("mujoco",), default=None,
+                   help="run the arm in MuJoCo (the same URDF) instead of Pinocchio")
     _safety_arguments(p, track=False)
     _viz_arguments(p)
     p.set_defaults(func=_cmd_paper)
@@ -631,10 +827,13 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/track-ROBOT)")
-    p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
+    p.add_argument("--duration", type=_positive_float, default=None,
+                   help="run length [s] (default 10; with a trajectory: its duration + 1)")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
     p.add_argument("--payload", type=_non_negative_float, default=0.0,
                    help="point mass at the tool in the plant only [kg]")
+    _plant_arguments(p)
+    _trajectory_arguments(p)
     p.add_argument("--controller", default=None,
                    help="controller(s), comma-separated: smc, absmc, ndo_absmc "
                         "(default: ndo_absmc,absmc)")
@@ -676,6 +875,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="LocalCluster worker processes (≥ 1)")
     p.set_defaults(func=_cmd_montecarlo)
 
+    p = sub.add_parser("check", help="is a trajectory feasible on a robot? (no controller)",
+                       description="Print the feasibility report (position and velocity "
+                       "limits, the RNEA torque against the effort limits) of what absmc track "
+                       "would run, the trajectory joined from rest at home, and write "
+                       "feasibility.png. Exit status 0: feasible; 1: infeasible; 2: bad input.")
+    _robot_arguments(p)
+    p.add_argument("file", type=Path, help="a trajectory file (.csv or .npz)")
+    p.add_argument("--waypoints", action="store_true",
+                   help="FILE holds waypoints: check the move from home through them")
+    p.add_argument("--payload", type=_non_negative_float, default=0.0,
+                   help="point mass at the tool [kg] in the torque needed")
+    p.add_argument("--dt", type=_positive_float, default=1e-3,
+                   help="sampling period [s] (and the moves' period)")
+    _move_limit_arguments(p)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/check-ROBOT)")
+    p.set_defaults(func=_cmd_check)
+
     p = sub.add_parser("info", help="joints, limits, masses and default gains of a robot")
     _robot_arguments(p)
     p.set_defaults(func=_cmd_info)
@@ -685,7 +902,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``absmc`` command; returns the exit status.
 
-    0 on success; 2 after an absmc error or a bad argument (one line on stderr); 3 when
+    0 on success; 1 from ``absmc check`` for an infeasible trajectory; 2 after an absmc
+    error or a bad argument (one line on stderr); 3 when
     a run (or the ``--realtime`` rehearsal) stopped on a fault, the outputs written and the
     last line on stdout naming the fault; 128 + n
     after stop signal n (130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP), with the

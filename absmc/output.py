@@ -48,7 +48,7 @@ RUN_FILES = frozenset({
     "metrics.json", "comparison.md", "summary.md", "run.npz", "replay.html",
     "fig2_tracking.png", "fig3_torques.png", "fig4_observer.png", "fig4_observer_gmo.png",
     "errors.png", "torques.png", "observer.png",
-    "trials.csv", "boxplot.png", "summary.json",
+    "trials.csv", "boxplot.png", "summary.json", "feasibility.png",
 })
 
 #: The manifest of a run folder: JSON ``{"format": 1, "command": ..., "files": [...]}``.

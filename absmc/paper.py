@@ -9,6 +9,9 @@ The paper's case has no safety layer; :attr:`PaperScenario.safety` adds one (``a
 --torque-rate-limit ...``) in front of every controller. The arm's URDF efforts (200 N·m)
 are placeholders the paper does not give, so ``absmc paper`` builds its layer without
 effort saturation. A run the layer faults ends at the fault and gets no §6 metrics.
+
+:attr:`PaperScenario.plant` runs the arm in MuJoCo (``absmc paper --plant mujoco``: the
+same URDF, :class:`~absmc.track.MujocoSpec`); metrics.json and comparison.md then say so.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from absmc.references import paper_reference
 from absmc.robot import Robot
 from absmc.safety import Safety
 from absmc.simulate import SimulationResult, simulate
-from absmc.track import safety_markdown
+from absmc.track import MujocoSpec, safety_markdown
 
 #: The three methods of the paper's comparison, in its order.
 PAPER_CONTROLLERS = ("smc", "absmc", "ndo_absmc")
@@ -77,6 +80,7 @@ class PaperScenario:
         gains: Shared gains of the three methods.
         safety: The safety layer every controller runs behind (:class:`~absmc.Safety`);
             ``None`` (the paper's case): none.
+        plant: A MuJoCo plant of the arm; ``None`` (the paper's case): Pinocchio's.
     """
 
     duration: float = 10.0
@@ -86,9 +90,10 @@ class PaperScenario:
     seed: int = 0
     gains: Gains = field(default_factory=Gains.paper)
     safety: Safety | None = None
+    plant: MujocoSpec | None = None
 
     def to_dict(self) -> dict:
-        """The scenario as JSON-ready facts (``safety`` only when there is a layer)."""
+        """The scenario as JSON-ready facts (``safety``, ``plant`` only when not the paper's)."""
         facts = {
             "robot": "robots/two_link_paper.urdf (m1 = m2 = 1 kg, l1 = l2 = 1 m, g = 9.8)",
             "reference": "q_d1 = q_d2 = 0.2 sin(0.35 pi t) rad",
@@ -104,6 +109,9 @@ class PaperScenario:
         }
         if self.safety is not None:
             facts["safety"] = dataclasses.asdict(self.safety)
+        if self.plant is not None:
+            facts["plant"] = self.plant.describe()
+            facts["plant_integration"] = f"MuJoCo's RK4, {self.substeps} substeps per period"
         return facts
 
 
@@ -186,10 +194,13 @@ def run_paper(scenario: PaperScenario | None = None,
     for name in controllers:
         ctrl = paper_controller(name, robot, sc)
         report = None if progress is None else (lambda f, n=name: progress(n, f))
+        disturbance = paper_disturbance(sc.seed, nv=robot.nv)
+        plant = None if sc.plant is None else sc.plant.build(
+            robot, sc.dt, disturbance=disturbance, substeps=sc.substeps, torque_limit=False,
+            payload=0.0)
         results[name] = simulate(
-            ctrl, paper_reference(), duration=sc.duration,
-            disturbance=paper_disturbance(sc.seed, nv=robot.nv), q0=np.array(sc.q0),
-            substeps=sc.substeps, progress=report,
+            ctrl, paper_reference(), duration=sc.duration, disturbance=disturbance,
+            q0=np.array(sc.q0), plant=plant, substeps=sc.substeps, progress=report,
         )
     return results
 
@@ -380,7 +391,8 @@ def comparison_markdown(scenario: PaperScenario, metrics: dict[str, Metrics],
         "Yang, Li & Tan (SPIE 12506, 2022), §4: 2-link arm, q_d = 0.2 sin(0.35πt), "
         f"q(0) = {tuple(scenario.q0)}, {scenario.duration:g} s at "
         f"{1 / scenario.dt:g} Hz, seed {scenario.seed}. {same}: "
-        f"`{scenario.gains.to_dict()}`.",
+        f"`{scenario.gains.to_dict()}`."
+        + ("" if scenario.plant is None else f" Plant: {scenario.plant.describe()}."),
         "",
         comparison_table(metrics),
         "",

@@ -9,6 +9,12 @@ controller runs behind the scenario's safety layer when it has one (docs/design.
 torque-rate limit; the library's :class:`TrackScenario` has none unless asked); its
 interventions go into metrics.json and summary.md, and a run the layer faults ends at the
 fault and gets no §6 metrics (they are defined over the whole run).
+
+A scenario may carry a trajectory of the user's instead (:attr:`TrackScenario.trajectory`:
+a move, waypoints, a file): the arm then starts at rest at its home pose and the reference
+is the trajectory joined from there (:func:`absmc.trajectories.joined`), under the same
+disturbance. :attr:`TrackScenario.plant` steps a MuJoCo model (:class:`MujocoSpec`)
+instead of Pinocchio's.
 """
 
 from __future__ import annotations
@@ -35,11 +41,13 @@ from absmc.output import (
     write_text,
     writing,
 )
-from absmc.references import SinusoidReference
+from absmc.plants import Plant
+from absmc.references import Reference, SinusoidReference
 from absmc.robot import Robot
 from absmc.safety import Safety, SafetyFault
 from absmc.sensors import IDEAL, Sensor
 from absmc.simulate import SimulationResult, simulate
+from absmc.trajectories import joined
 
 OMEGA = 0.35 * np.pi
 AMPLITUDE_RAD = 0.2
@@ -51,6 +59,9 @@ DISTURBANCE_INERTIA = 3.0
 #: The safety layer of the ``absmc track`` command by default: saturation at the URDF effort
 #: limits and a torque-rate limit of 1000 N·m/s per joint (libfranka's own limit).
 DEFAULT_SAFETY = Safety(effort_limit=True, torque_rate_limit=1000.0)
+#: The least settling amplitudes of a trajectory run [rad or m, rad/s or m/s] (a joint the
+#: trajectory does not move still gets a settling band).
+TRAJECTORY_MIN_AMPLITUDE = 0.01
 #: How reports name each kind of intervention, in the order they list them.
 INTERVENTION_LABELS = {"rate_limited": "rate-limited", "saturated": "saturated",
                        "position_guard": "position guard", "held": "held"}
@@ -70,13 +81,62 @@ class TrackSetup:
         amplitude: Reference amplitude per velocity coordinate [rad] or [m].
         disturbance: d(t, q, q̇) on the plant.
         disturbance_scale: Factor on the paper's disturbance, per joint.
+        center: The pose the disturbance is scaled at (the sinusoids' centre, or home).
+        velocity_amplitude: Reference velocity amplitude per joint; ``amplitude`` × ω
+            for the sinusoids.
+        description: What the reference is, for metrics.json.
     """
 
-    reference: SinusoidReference
+    reference: Reference
     q0: np.ndarray
     amplitude: np.ndarray
     disturbance: Disturbance
     disturbance_scale: np.ndarray
+    center: np.ndarray
+    velocity_amplitude: np.ndarray
+    description: str = "per-joint q_d = home ⊕ A sin(0.35 π t)"
+
+
+@dataclass(frozen=True)
+class MujocoSpec:
+    """A MuJoCo plant instead of Pinocchio's (``--plant mujoco`` or ``--plant FILE.xml``).
+
+    Attributes:
+        mjcf: A user's MJCF file; ``None``: the controller's URDF compiled by MuJoCo.
+        joint_map: (controller joint, MJCF joint) pairs for joints named differently.
+        replace_actuators: Remove the MJCF's servos on controlled joints.
+        mount_fixed: Fix an MJCF arm whose root body has a free joint.
+    """
+
+    mjcf: Path | None = None
+    joint_map: tuple[tuple[str, str], ...] = ()
+    replace_actuators: bool = False
+    mount_fixed: bool = False
+
+    def describe(self) -> str:
+        """``mujoco (same URDF)`` or ``mujoco (FILE.xml)``."""
+        return "mujoco (same URDF)" if self.mjcf is None else f"mujoco ({Path(self.mjcf).name})"
+
+    def build(self, robot: Robot, dt: float, *, disturbance: Disturbance | None,
+              substeps: int, torque_limit: bool, payload: float) -> Plant:
+        """The :class:`~absmc.plants.mujoco.MujocoPlant` for controller model ``robot``.
+
+        The same-URDF plant takes ``substeps`` and ``torque_limit`` (the URDF's effort
+        limits); an MJCF keeps its own time step, integrator and actuator limits.
+
+        Raises:
+            ConfigurationError: mujoco is not installed, or an MJCF actuator is a servo.
+            RobotModelError: The model does not match the controller's.
+        """
+        from absmc.plants.mujoco import MujocoPlant
+
+        if self.mjcf is None:
+            return MujocoPlant.from_robot(robot, dt, disturbance=disturbance, substeps=substeps,
+                                          torque_limit=torque_limit, payload=payload)
+        return MujocoPlant.from_mjcf(self.mjcf, robot, dt, joint_map=dict(self.joint_map),
+                                     replace_actuators=self.replace_actuators,
+                                     mount_fixed=self.mount_fixed, disturbance=disturbance,
+                                     payload=payload)
 
 
 @dataclass(frozen=True)
@@ -98,6 +158,9 @@ class TrackScenario:
         safety: The safety layer every controller runs behind (:class:`~absmc.Safety`), or
             ``None`` (the default; the command line's default is :data:`DEFAULT_SAFETY`).
             It comes before the plant's own saturation (``torque_limit``), which stays.
+        trajectory: A reference of the user's, followed from rest at ``robot.q_home``
+            instead of the sinusoids; ``None``: the sinusoids.
+        plant: A MuJoCo plant (:class:`MujocoSpec`); ``None``: Pinocchio's.
     """
 
     duration: float = 10.0
@@ -111,6 +174,8 @@ class TrackScenario:
     mass_error: float = 0.0
     sensor: Sensor = IDEAL
     safety: Safety | None = None
+    trajectory: Reference | None = None
+    plant: MujocoSpec | None = None
 
     def __post_init__(self):
         unknown = [c for c in self.controllers if c not in CONTROLLERS]
@@ -128,6 +193,13 @@ class TrackScenario:
                 f"mass error = {100 * self.mass_error:g} % must be in [0, 100) %")
         if self.safety is not None and not isinstance(self.safety, Safety):
             raise ConfigurationError(f"safety = {self.safety!r} must be an absmc.Safety or None")
+        if self.plant is not None and self.mass_error:
+            raise ConfigurationError("a mass error (--mass-error) is not supported on a MuJoCo "
+                                     "plant")
+
+    def plant_name(self) -> str:
+        """Which plant runs: ``pinocchio`` or :meth:`MujocoSpec.describe`."""
+        return "pinocchio" if self.plant is None else self.plant.describe()
 
 
 def _joint_slices(robot: Robot):
@@ -140,12 +212,23 @@ def _joint_slices(robot: Robot):
                 j.shortname() in ("JointModelPX", "JointModelPY", "JointModelPZ"))
 
 
-def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0) -> TrackSetup:
+def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0,
+                trajectory: Reference | None = None) -> TrackSetup:
     """The reference about a home pose inside the limits, q0 and the scaled disturbance.
 
+    Args:
+        robot: The controller's model.
+        seed: Seed of the disturbance's random part.
+        duration: Run length [s].
+        trajectory: A reference of the user's (:func:`trajectory_setup`); ``None``: the
+            sinusoids.
+
     Raises:
-        ReferenceLimitError: The reference or q0 would leave a joint's position limits.
+        ReferenceLimitError: The sinusoids or q0 would leave a joint's position limits
+            (a trajectory is checked by :func:`absmc.feasibility.check` instead).
     """
+    if trajectory is not None:
+        return trajectory_setup(robot, trajectory, seed, duration)
     lo, hi = robot.lower_position_limit, robot.upper_position_limit
     center = robot.q_home.copy()
     amplitude = np.zeros(robot.nv)
@@ -173,10 +256,35 @@ def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0) -> TrackSet
     reference = SinusoidReference(amplitude, OMEGA, center=center, robot=robot)
     q0 = robot.integrate(center, offset)
     check_reference_within_limits(robot, reference, duration, q0)
-    inertia = np.diag(robot.mass_matrix(center))
-    scale = inertia / DISTURBANCE_INERTIA
-    disturbance = paper_disturbance(seed, nv=robot.nv, scale=scale)
-    return TrackSetup(reference, q0, amplitude, disturbance, scale)
+    disturbance, scale = _scaled_disturbance(robot, center, seed)
+    return TrackSetup(reference, q0, amplitude, disturbance, scale, center, amplitude * OMEGA)
+
+
+def _scaled_disturbance(robot: Robot, center: np.ndarray, seed: int
+                        ) -> tuple[Disturbance, np.ndarray]:
+    """The paper's disturbance scaled to each joint's inertia at ``center``, and the scale."""
+    scale = np.diag(robot.mass_matrix(center)) / DISTURBANCE_INERTIA
+    return paper_disturbance(seed, nv=robot.nv, scale=scale), scale
+
+
+def trajectory_setup(robot: Robot, trajectory: Reference, seed: int = 0,
+                     duration: float = 10.0) -> TrackSetup:
+    """A run of ``trajectory`` from rest at ``robot.q_home``, joined there without a step.
+
+    The disturbance is the sinusoid scenario's, scaled at home. The settling amplitudes
+    are half the reference's range per joint over the run (at least
+    :data:`TRAJECTORY_MIN_AMPLITUDE`).
+    """
+    q0 = robot.q_home.copy()
+    reference = joined(trajectory, q0, np.zeros(robot.nv), robot)
+    times = np.linspace(0.0, duration, 400)
+    q_d, v_d, _ = reference.sample(times, robot.nq, robot.nv)
+    theta = np.array([robot.difference(q0, q) for q in q_d])
+    amplitude = np.maximum(0.5 * np.ptp(theta, axis=0), TRAJECTORY_MIN_AMPLITUDE)
+    velocity = np.maximum(0.5 * np.ptp(v_d, axis=0), TRAJECTORY_MIN_AMPLITUDE)
+    disturbance, scale = _scaled_disturbance(robot, q0, seed)
+    return TrackSetup(reference, q0, amplitude, disturbance, scale, q0, velocity,
+                      f"{type(trajectory).__name__} of the user's, joined from rest at home")
 
 
 def check_reference_within_limits(robot: Robot, reference, duration: float, q0=None,
@@ -216,16 +324,29 @@ def plant_robot(robot: Robot, scenario: TrackScenario) -> Robot | None:
     return plant
 
 
+def scenario_plant(robot: Robot, scenario: TrackScenario, setup: TrackSetup
+                   ) -> Plant | Robot | None:
+    """The plant of one run: a MuJoCo plant (``scenario.plant``), else :func:`plant_robot`."""
+    if scenario.plant is None:
+        return plant_robot(robot, scenario)
+    return scenario.plant.build(robot, scenario.dt, disturbance=setup.disturbance,
+                                substeps=scenario.substeps,
+                                torque_limit=scenario.torque_limit,
+                                payload=scenario.payload_kg)
+
+
 def run_track(robot: Robot, scenario: TrackScenario,
-              progress: Callable[[str, float], None] | None = None
+              progress: Callable[[str, float], None] | None = None,
+              notes: Callable[[str], None] | None = None
               ) -> tuple[TrackSetup, Gains, dict[str, SimulationResult]]:
-    """Run each controller of the scenario on ``robot`` (plant: :func:`plant_robot`).
+    """Run each controller of the scenario on ``robot`` (plant: :func:`scenario_plant`).
 
     Each controller runs behind ``scenario.safety``; a run the layer faults ends at the fault
     (its result's ``info["safety_fault"]``). Warns (EffortLimitWarning) once if some joints
-    have no effort limit.
+    have no effort limit. A MuJoCo plant is built afresh for each controller; ``notes``
+    gets its :attr:`~absmc.plants.mujoco.MujocoPlant.notes` once, one line per call.
     """
-    setup = track_setup(robot, scenario.seed, scenario.duration)
+    setup = track_setup(robot, scenario.seed, scenario.duration, scenario.trajectory)
     gains = scenario.gains or Gains.for_robot(robot)
     plant = plant_robot(robot, scenario)
     free = unlimited_effort_joints(robot)
@@ -233,7 +354,7 @@ def run_track(robot: Robot, scenario: TrackScenario,
         warnings.warn(f"effort limits of {len(free)} joint(s) ({', '.join(free[:4])}"
                       f"{', ...' if len(free) > 4 else ''}) are 0, missing or infinite: "
                       "treated as no limit", EffortLimitWarning, stacklevel=2)
-    gravity = np.abs((plant or robot).gravity(setup.reference.center))
+    gravity = np.abs((plant or robot).gravity(setup.center))
     weak = [robot.dof_joint_names[i] for i in range(robot.nv)
             if gravity[i] > robot.effort_limit[i]]
     if scenario.torque_limit and weak:
@@ -241,9 +362,13 @@ def run_track(robot: Robot, scenario: TrackScenario,
                       f"{', '.join(weak)}: the arm cannot hold that pose, expect saturation and "
                       "tracking loss there", EffortLimitWarning, stacklevel=2)
     results = {}
-    for name in scenario.controllers:
+    for i, name in enumerate(scenario.controllers):
         ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
         report = None if progress is None else (lambda f, n=name: progress(n, f))
+        if scenario.plant is not None:
+            plant = scenario_plant(robot, scenario, setup)
+            for line in plant.notes if notes is not None and i == 0 else ():
+                notes(line)
         results[name] = simulate(ctrl, setup.reference, duration=scenario.duration,
                                  disturbance=setup.disturbance, q0=setup.q0, plant=plant,
                                  substeps=scenario.substeps,
@@ -259,8 +384,8 @@ def track_metrics(setup: TrackSetup, results: dict[str, SimulationResult]
     A run the safety layer faulted is left out: it ended at the fault, and the metrics are
     defined over the whole run (settling until the end, the second half as steady window).
     """
-    vel = setup.amplitude * OMEGA
-    return {n: compute_metrics(r, setup.amplitude, vel) for n, r in results.items()
+    return {n: compute_metrics(r, setup.amplitude, setup.velocity_amplitude)
+            for n, r in results.items()
             if "safety_fault" not in r.info}
 
 
@@ -413,7 +538,8 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
     if observed:
         paths["observer.png"] = write_atomically(
             out / "observer.png", lambda p: figures.observer_figure(observed[0], p))
-    summary = [f"# absmc track {robot.name}", "", summary_table(robot, metrics, results), ""]
+    summary = [f"# absmc track {robot.name}", "", f"plant: {scenario.plant_name()}", "",
+               summary_table(robot, metrics, results), ""]
     note = observer_gain_summary(metrics)
     if note:
         summary += [note, ""]
@@ -435,6 +561,7 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
         "robot": robot.name,
         "nq": robot.nq,
         "nv": robot.nv,
+        "plant": scenario.plant_name(),
         "controlled_joints": list(robot.joint_names),
         "locked_joints": {k: v.tolist() for k, v in robot.locked_joints.items()},
         "torque_limit_violations": {n: r.torque_limit_violations for n, r in results.items()},
@@ -444,9 +571,9 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
             "seed": scenario.seed, "torque_limit": scenario.torque_limit,
             "mass_error": scenario.mass_error, "sensor": dataclasses.asdict(scenario.sensor),
             "safety": None if scenario.safety is None else dataclasses.asdict(scenario.safety),
-            "reference": "per-joint q_d = home ⊕ A sin(0.35 π t)",
+            "reference": setup.description,
             "amplitude": setup.amplitude.tolist(), "q0": setup.q0.tolist(),
-            "center": setup.reference.center.tolist(),
+            "center": setup.center.tolist(),
             "disturbance": "paper pattern (-1.5 dq + 2 sin t + w) × M_ii(home) / 3 kg m²",
             "disturbance_scale": setup.disturbance_scale.tolist(),
             "effort_limit_Nm": [None if not np.isfinite(x) else float(x)
