@@ -474,7 +474,8 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     D_new = w[D_NEW]
     for i in range(n):
         D_new[i] = w[D_HAT, i] + dt * w[ETA, i] * x[i]
-    if not (ok and _all_finite(tau) and _all_finite(D_new)):
+        ok = ok and math.isfinite(tau[i]) and math.isfinite(D_new[i])
+    if not ok:
         return False
     for i in range(n):
         w[TAU, i] = tau[i]
