@@ -135,7 +135,9 @@ class Robot:
                 from it); neutral by default.
 
         Raises:
-            RobotModelError: The file is missing, malformed or has no movable joint.
+            RobotModelError: The file is missing, over a size limit, malformed, physically
+                impossible (a link or joint named with its fault, :mod:`absmc.urdf`) or has
+                no movable joint.
         """
         model, visual, info, dirs = _urdf_model(path, package_dirs, gravity)
         return cls._assemble(model, visual, info, name or info.robot_name, q_home, dirs, joints)
@@ -181,14 +183,15 @@ class Robot:
             except Exception as exc:
                 raise RobotModelError(f"example-robot-data cannot load {name!r}: {exc}") from None
         wrapper = loader.robot
-        info = read_urdf(loader.df_path)
+        # example-robot-data's own URDFs: some have links of impossible inertia (warned)
+        info = read_urdf(Path(loader.df_path).resolve(), warn_inertia=True)
         dirs = [str(Path(loader.model_path).parent.parent)]
         if not loader_cls.free_flyer:
             return cls._assemble(wrapper.model, wrapper.visual_model, info, name, wrapper.q0,
                                  dirs, joints)
         # Mounted fixed: the URDF without the free-flyer root joint; the SRDF's posture
         # minus the base coordinates.
-        model, visual, _, _ = _urdf_model(loader.df_path, dirs, None)
+        model, visual, _, _ = _urdf_model(loader.df_path, dirs, None, info)
         model, visual, _, _ = _reduce(model, visual, info, None, "all")  # mimic joints out
         q_home = np.asarray(wrapper.q0)[7:] if len(wrapper.q0) == model.nq + 7 else None
         return cls._assemble(model, visual, info, name, q_home, dirs, joints)
@@ -410,23 +413,30 @@ def _deprecated(old: str, new: str) -> None:
                   stacklevel=3)
 
 
-def _urdf_model(path, package_dirs, gravity):
+def _urdf_model(path, package_dirs, gravity, info: UrdfInfo | None = None):
     """(model, visual model, URDF info, package dirs) of a URDF file, checked by yourdfpy.
 
+    Args:
+        path: The URDF file.
+        package_dirs: Folders that resolve ``package://`` paths.
+        gravity: Magnitude of gravity along −z in [m/s²], or ``None`` for Pinocchio's.
+        info: What :func:`~absmc.urdf.read_urdf` already read of ``path``; read (and
+            checked: size, tree, physics) when ``None``.
+
     Raises:
-        RobotModelError: The file is missing, malformed or has no movable joint.
+        RobotModelError: The file is missing, over a size limit, malformed, physically
+            impossible (:mod:`absmc.urdf`) or has no movable joint.
     """
-    info = read_urdf(path)
-    xml = pinocchio_ready_xml(info.path)
+    info = read_urdf(path) if info is None else info
+    xml = pinocchio_ready_xml(info.path)  # the text read_urdf checked, not the raw file
     try:
-        model = (pin.buildModelFromUrdf(str(info.path)) if xml is None
-                 else pin.buildModelFromXML(xml))
+        model = pin.buildModelFromXML(xml)
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
         raise RobotModelError(f"Pinocchio cannot build {path}: {exc}") from None
     if gravity is not None:
         model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
     dirs = list(package_dirs or []) + [str(info.path.parent)]
-    visual = _visual_model(model, info.path, xml, dirs)
+    visual = _visual_model(model, xml, dirs)
     if visual is None:
         warnings.warn(f"meshes of {info.path.name} could not be loaded: the controller "
                       "runs (meshes matter only for the viewer, which draws simple shapes)",
@@ -461,15 +471,14 @@ def _reduce(model, visual, info, q_home, joints):
     return reduced, reduced_visual, q_home, locked
 
 
-def _visual_model(model: pin.Model, path: Path, xml: str | None, package_dirs: list[str]):
-    """The URDF's visual geometry, or ``None`` when it cannot be loaded (missing meshes)."""
+def _visual_model(model: pin.Model, xml: str, package_dirs: list[str]):
+    """The URDF's visual geometry, or ``None`` when it cannot be loaded (missing meshes).
+
+    Relative mesh paths resolve against ``package_dirs``, which hold the URDF's folder.
+    """
     try:
-        if xml is not None:
-            return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
-                                               package_dirs=package_dirs)
-        return pin.buildGeomFromUrdf(
-            model, str(path), pin.GeometryType.VISUAL, package_dirs=package_dirs
-        )
+        return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                           package_dirs=package_dirs)
     except Exception:
         return None
 

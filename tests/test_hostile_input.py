@@ -215,15 +215,15 @@ def test_massless_joint_can_be_locked(tmp_path):
     assert robot.joint_names == ("j1",) and "j2" in robot.locked_joints
 
 
-@pytest.mark.parametrize("mass,inertia,needle", [
-    ("nan", "0.01", "mass nan"),
-    ("-1", "0.01", "mass -1.0"),
-    ("1", "inf", "a non-finite inertia"),
-    ("1", "nan", "a non-finite inertia"),
+@pytest.mark.parametrize("mass,inertia,needle", [  # urdfdom would drop the <inertial>
+    ("nan", "0.01", "<mass> value='nan' is not a finite number"),
+    ("-1", "0.01", "has mass -1 kg: not a physical mass"),
+    ("1", "inf", "<inertia> ixx='inf' is not a finite number"),
+    ("1", "nan", "<inertia> ixx='nan' is not a finite number"),
 ])
 def test_non_finite_or_negative_mass_is_refused(tmp_path, mass, inertia, needle):
     text = two_link(l2=inertial(mass=mass, inertia=inertia))
-    with pytest.raises(RobotModelError, match=rf"link 'l2' has {needle}"):
+    with pytest.raises(RobotModelError, match=rf"link 'l2'.*{needle}"):
         load_robot(write(tmp_path, "bad_mass.urdf", text))
 
 
