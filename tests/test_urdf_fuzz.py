@@ -29,12 +29,6 @@ PAPER_URDF = Path(__file__).resolve().parent.parent / "robots" / "two_link_paper
 EXTREMES = ("1e308", "-1e308", "0", "-0", "1e-320", "nan", "inf", "-inf", "1e400", "abc", "",
             "1 2", "0x10", "1_0", " 1 ", "9" * 5000, "x" * 5000)
 
-#: Outcomes of a bug outside absmc's URDF reading, tolerated until it is fixed:
-#: absmc.compiled.bridge.flatten reads ``.axis``, which Pinocchio 4.1's binding of a
-#: continuous joint on an unaligned axis lacks (test_continuous_joint_on_an_unaligned_axis).
-KNOWN = ("OTHER AttributeError: 'JointModelRevoluteUnboundedUnaligned' object has no "
-         "attribute 'axis'",)
-
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 
 MUTATIONS = ("delete", "duplicate", "swap", "extreme", "component", "drop", "reorder",
@@ -190,8 +184,7 @@ def fuzz(tmp_path: Path, first: int, count: int, timeout: float) -> list[str]:
         last = lines[-1] if lines else "(no output)"
         pytest.fail(f"the fuzzer process died (exit {done.returncode}) at: {last}\n"
                     f"{done.stderr[-3000:]}")
-    other = [line for line in lines if "-> OTHER" in line
-             and not any(known in line for known in KNOWN)]
+    other = [line for line in lines if "-> OTHER" in line]
     assert not other, "\n".join(other)
     assert len(lines) == count, done.stderr[-3000:]
     return lines
@@ -214,15 +207,6 @@ def test_thousands_of_mutants(tmp_path):
     assert _outcomes(lines)["OK"] >= 300
 
 
-def _native_step_builds() -> bool:
-    from absmc.compiled import bridge
-
-    return bridge.enabled()
-
-
-@pytest.mark.xfail(_native_step_builds(), raises=AttributeError, strict=True,
-                   reason="absmc.compiled.bridge.flatten: no .axis on Pinocchio 4.1's "
-                          "JointModelRevoluteUnboundedUnaligned (KNOWN)")
 def test_continuous_joint_on_an_unaligned_axis(tmp_path):
     import absmc
 
@@ -231,7 +215,13 @@ def test_continuous_joint_on_an_unaligned_axis(tmp_path):
     path = tmp_path / "continuous.urdf"
     path.write_text(text)
     robot = absmc.load_robot(path)  # axis 0 -1 0: JointModelRevoluteUnboundedUnaligned
-    absmc.NDOABSMC(robot).reset(robot.q_home)
+    from absmc.compiled import bridge
+
+    ctrl = absmc.NDOABSMC(robot)  # native only if its M, C, G matched the bindings'
+    assert ctrl.path.name == "native" or not bridge.enabled()
+    ctrl.reset(robot.q_home)
+    tau = ctrl(robot.q_home, np.zeros(2), robot.q_home, np.zeros(2), np.zeros(2))
+    assert np.all(np.isfinite(tau))
 
 
 if __name__ == "__main__":

@@ -90,7 +90,7 @@ def flatten(model: pin.Model) -> dict[str, np.ndarray] | None:
             return None
         kinds[k], parents[k] = JOINT_KINDS.index(kind), model.parents[i]
         if kind in _WITH_AXIS:
-            axes[k] = joint.extract().axis
+            axes[k] = _axis(model, i)
         placement = model.jointPlacements[i]
         placements[k, :9] = placement.rotation.ravel()
         placements[k, 9:] = placement.translation
@@ -101,6 +101,20 @@ def flatten(model: pin.Model) -> dict[str, np.ndarray] | None:
     return {"kinds": kinds, "parents": parents, "axes": axes, "placements": placements,
             "inertias": inertias, "armature": np.array(model.armature, float),
             "gravity": np.array(model.gravity.linear, float)}
+
+
+def _axis(model: pin.Model, i: int) -> np.ndarray:
+    """The axis of joint i of an unaligned kind, in its frame.
+
+    From the joint's motion subspace (angular part for revolute kinds, linear for
+    prismatic): Pinocchio 4.1's binding of ``JointModelRevoluteUnboundedUnaligned`` has no
+    ``axis`` attribute.
+    """
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.forwardKinematics(model, data, q)
+    S = np.asarray(data.joints[i].S).ravel()
+    return S[:3] if model.joints[i].shortname() == "JointModelPrismaticUnaligned" else S[3:]
 
 
 def bindings_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray,
