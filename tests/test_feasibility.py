@@ -1,7 +1,6 @@
 """absmc.feasibility: position, velocity and torque limits along a reference, before a run."""
 
 import struct
-import warnings
 
 import numpy as np
 import pytest
@@ -10,27 +9,6 @@ import absmc
 from absmc.errors import ConfigurationError
 from absmc.feasibility import check, feasibility_figure
 from absmc.trajectories import JointChart, QuinticMove, RuckigMove, SplineReference
-
-
-def _load(name):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return absmc.load_robot(name)
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    return _load("ur5")
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return _load("paper")
-
-
-@pytest.fixture(scope="module")
-def kinova():
-    return _load("kinova")
 
 
 def shoulder_move(ur5, speed_factor: float) -> QuinticMove:

@@ -1,7 +1,6 @@
 """absmc.trajectories: quintic and ruckig moves, splines, files, joining, closed loop."""
 
 import re
-import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -24,27 +23,6 @@ from absmc.trajectories import (
 
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
               "wrist_2_joint", "wrist_3_joint")
-
-
-def _load(name):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return absmc.load_robot(name)
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    return _load("ur5")
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return _load("paper")
-
-
-@pytest.fixture(scope="module")
-def kinova():
-    return _load("kinova")
 
 
 def kinova_pose(kinova, first_joint=None):
