@@ -261,9 +261,11 @@ def simulate(
         rec["z1"] = np.array([model.difference(qd, qk)
                               for qd, qk in zip(rec["q_ref"], rec_q, strict=True)])
     d_lumped = None
-    if (mismatch or violations and not feed_applied) and isinstance(plant, PinocchioPlant):
-        d_lumped = _lumped_disturbance(model, plant.robot, rec,
-                                       rec_applied if feed_applied else rec_tau)
+    if mismatch or violations and not feed_applied:
+        fed = rec_applied if feed_applied else rec_tau
+        d_lumped = (_lumped_disturbance(model, plant.robot, rec, fed)
+                    if isinstance(plant, PinocchioPlant) else
+                    _one_step_disturbance(model, rec, fed, h))
     info = {}
     if guarded:
         info["safety"] = controller.safety_report()
@@ -298,6 +300,24 @@ def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
     robot = controller.robot.copy() if plant is None else plant
     return PinocchioPlant(robot, controller.dt, disturbance=disturbance, substeps=substeps,
                           torque_limit=torque_limit, velocity_bound=velocity_bound), mismatch
+
+
+def _one_step_disturbance(model: Robot, rec: dict, fed: np.ndarray, h: float) -> np.ndarray:
+    """The lumped d over each period, seen through the controller's model, for any plant.
+
+    y_k = (p_{k+1} − p_k)/h − τ_k − C_kᵀ q̇_k + G_k with p = M_c q̇ (docs/design.md §3.3):
+    the one-step estimate the NDO itself is built on, here from the plant's true recorded
+    state, so it needs no access to the plant's dynamics (a MuJoCo plant, a real robot). Row
+    k is the mean over period k; the last row repeats the one before.
+    """
+    q, v = rec["q"], rec["v"]
+    p = np.array([model.mass_matrix(qk) @ vk for qk, vk in zip(q, v, strict=True)])
+    out = np.empty_like(rec["d"])
+    for k in range(len(out) - 1):
+        beta = model.coriolis_matrix(q[k], v[k]).T @ v[k] - model.gravity(q[k])
+        out[k] = (p[k + 1] - p[k]) / h - fed[k] - beta
+    out[-1] = out[-2] if len(out) > 1 else 0.0
+    return out
 
 
 def _lumped_disturbance(model: Robot, plant: Robot, rec: dict, fed: np.ndarray) -> np.ndarray:

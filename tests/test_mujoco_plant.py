@@ -395,3 +395,26 @@ def test_an_unreadable_mjcf_is_refused(arm3, tmp_path):
         MujocoPlant.from_mjcf(bad, arm3, 1e-3)
     with pytest.raises(absmc.RobotModelError, match="no MJCF file"):
         MujocoPlant.from_mjcf(tmp_path / "none.xml", arm3, 1e-3)
+
+
+def test_observer_error_on_a_mismatched_plant_is_measured_against_the_lumped_disturbance():
+    """d_lumped for a plant without Pinocchio's dynamics: the one-step estimate from its state."""
+    from absmc.track import track_setup
+
+    repo = Path(__file__).resolve().parent.parent
+    robot = absmc.load_robot("ur5")
+    setup = track_setup(robot, 0, 1.5)
+    plant = MujocoPlant.from_mjcf(repo / "docs" / "examples" / "ur5_mismatched.xml", robot,
+                                  1e-3, disturbance=setup.disturbance)
+    res = absmc.simulate(absmc.NDOABSMC(robot), setup.reference, duration=1.5, q0=setup.q0,
+                         plant=plant)
+    assert res.d_lumped is not None
+    late = res.t > 0.75
+
+    def relative(target):
+        return (np.sqrt(np.mean((target[late] - res.d_hat[late]) ** 2, axis=0))
+                / np.sqrt(np.mean(target[late] ** 2, axis=0)))
+
+    # the unmodelled armature, damping and friction are in d_lumped, and the NDO tracks them
+    assert np.all(relative(res.d_lumped) < 0.1)
+    assert relative(res.d).max() > 1.0  # against the injected d alone they look like error
