@@ -103,17 +103,28 @@ def chatter_amplitude(t: np.ndarray, tau: np.ndarray, window_s: float = SMOOTHIN
 
     The moving average spans ``window_s`` (rounded to an odd number of samples); only
     samples whose whole window lies inside the run are used.
+
+    Raises:
+        ConfigurationError: The run is too short for one window inside its steady half.
     """
     dt = float(t[1] - t[0])
     w = max(1, int(round(window_s / dt)))
     w += 1 - w % 2  # odd, so the average is centred
     half = w // 2
+    too_short = ConfigurationError(
+        f"a run of {t[-1] - t[0]:g} s is too short for the chattering metric's "
+        f"{window_s * 1e3:g} ms window in its steady second half: run at least "
+        f"{2 * w * dt:g} s")
+    if len(tau) < w:
+        raise too_short
     kernel = np.ones(w) / w
     smooth = np.column_stack([np.convolve(tau[:, j], kernel, mode="valid")
                               for j in range(tau.shape[1])])
     r = tau[half:len(tau) - half] - smooth
     mask = steady_mask(t)[half:len(tau) - half]
     r = r[mask]
+    if len(r) == 0:
+        raise too_short
     return 0.5 * (r.max(axis=0) - r.min(axis=0))
 
 

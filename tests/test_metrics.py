@@ -77,3 +77,18 @@ def test_observer_errors_relative_to_disturbance():
     assert m.observer_rms_error_Nm == pytest.approx([0.1, 0.1], rel=1e-6)
     rms_d = np.sqrt(np.mean(d[T >= 5] ** 2, axis=0))
     assert m.observer_relative_rms_error == pytest.approx(list(0.1 / rms_d), rel=1e-6)
+
+
+def test_a_run_too_short_for_the_chattering_window_is_refused_in_one_line(tmp_path, capsys):
+    from absmc.cli import main
+    from absmc.errors import ConfigurationError
+    from absmc.metrics import chatter_amplitude
+
+    t = np.arange(41) * 1e-3
+    with pytest.raises(ConfigurationError, match="too short"):
+        chatter_amplitude(t, np.zeros((41, 2)))
+    assert chatter_amplitude(np.arange(101) * 1e-3, np.zeros((101, 2))).shape == (2,)
+    assert main(["track", "paper", "--duration", "0.04", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "too short" in err[-1] and "Traceback" not in "\n".join(err)
+    assert not (tmp_path / "o" / "metrics.json").exists()  # no output that looks complete
