@@ -68,7 +68,7 @@ from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, RobotModelError
 from absmc.forcing import Forcing
 from absmc.plants.base import Plant
-from absmc.plants.pinocchio import _checked_disturbance, _torque_limit
+from absmc.plants.pinocchio import _check_state, _checked_disturbance, _torque_limit
 from absmc.robot import Robot
 
 #: Smallest mass [kg] or principal inertia [kg·m²] left for MuJoCo to read from a URDF on a
@@ -603,17 +603,8 @@ class MujocoPlant(Plant):
             raise DivergenceError(t, joint, f"MuJoCo found a non-finite or huge "
                                             f"{_BAD_STATE_WHAT[kind]} (the simulation is unstable)")
         q, v = self._q, self._v
-        if not math.isfinite(q.dot(q)):
-            pm = self.robot.model
-            i = int(np.flatnonzero(~np.isfinite(q))[0])
-            joint = next(pm.names[j] for j in range(1, pm.njoints)
-                         if pm.joints[j].idx_q <= i < pm.joints[j].idx_q + pm.joints[j].nq)
-            raise DivergenceError(t, joint, "position is not finite")
-        if not (np.abs(v) <= self.velocity_bound).all():
-            i = int(np.flatnonzero(~(np.abs(v) <= self.velocity_bound))[0])
-            what = ("velocity is not finite" if not np.isfinite(v[i]) else
-                    f"|velocity| = {abs(v[i]):.3g} exceeds the bound {self.velocity_bound:g}")
-            raise DivergenceError(t, self.robot.dof_joint_names[i], what)
+        if not (math.isfinite(q.dot(q)) and (np.abs(v) <= self.velocity_bound).all()):
+            _check_state(self.robot, q, v, t, self.velocity_bound)  # names the joint
 
     def _name_of_dof(self, dof: int) -> str:
         """The controller's name of a MuJoCo dof, or MuJoCo's joint name for a scene dof."""
