@@ -10,6 +10,8 @@ stage (docs/design.md §9).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from absmc.disturbances import Disturbance, SumOfDisturbances, ViscousFriction
@@ -74,7 +76,12 @@ class Forcing:
         return self._block[k - self._first]
 
     def at_sample(self, k: int, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """D at sample k (time t [s], state q, q̇): what the plant gets at the period's start."""
+        """D at sample k (time t [s], state q, q̇): what the plant gets at the period's start.
+
+        Raises:
+            ShapeError: A state-dependent term does not return nv values.
+            DivergenceError: d is not finite (names the time and joint).
+        """
         timed = self.period(k)
         d = np.empty(len(self.joint_names))
         self._add(self._zero, self._zero if timed is None else timed[0, 0], self.viscous,
@@ -85,6 +92,10 @@ class Forcing:
                 raise ShapeError(f"disturbance returned shape {other.shape} but the robot has "
                                  f"nv={d.size}")
             d += other
+        # d·d is finite whenever d is (short of overflow, which the full check clears)
+        if not math.isfinite(d.dot(d)) and not np.all(np.isfinite(d)):
+            joint = int(np.flatnonzero(~np.isfinite(d))[0])
+            raise DivergenceError(t, self.joint_names[joint], "disturbance is not finite")
         return d
 
     def load(self, out: np.ndarray, tau: np.ndarray, d_time: np.ndarray | None, t: float,

@@ -344,6 +344,10 @@ class Robot:
         """C(q, q̇) q̇ + G(q) (nv,) by RNEA."""
         return pin.nonLinearEffects(self.model, self.data, q, v).copy()
 
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """τ = M(q) q̈ + C(q, q̇) q̇ + G(q) (nv,) in [N·m] by RNEA (docs/design.md §1)."""
+        return pin.rnea(self.model, self.data, q, v, a).copy()
+
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹ (τ − C q̇ − G) (nv,) by ABA."""
         return pin.aba(self.model, self.data, q, v, tau).copy()

@@ -20,6 +20,8 @@ from absmc.robot import Robot
 
 #: Longest measurement delay [control periods] (10 s at 1 kHz).
 MAX_DELAY_STEPS = 10_000
+#: Samples of sensor noise drawn at a time.
+NOISE_BLOCK = 1024
 
 
 def check_seed(seed, name: str = "seed") -> int:
@@ -101,7 +103,12 @@ IDEAL = Sensor()
 
 
 class SensorStream:
-    """The measurements of one run, in order; keeps the noise generator and the delay line."""
+    """The measurements of one run, in order; keeps the noise generator and the delay line.
+
+    The noise is drawn :data:`NOISE_BLOCK` samples at a time, in the order a draw per
+    sample would take it (q's nv values, then q̇'s), so a seed gives the same noise
+    whatever the block.
+    """
 
     def __init__(self, sensor: Sensor, robot: Robot):
         self.sensor = sensor
@@ -111,18 +118,37 @@ class SensorStream:
         m = robot.model
         self._quantised = np.array([m.joints[i].idx_q for i in range(1, m.njoints)
                                     if m.joints[i].shortname() in REVOLUTE], dtype=int)
+        widths = (robot.nv if sensor.q_noise_std else 0, robot.nv if sensor.v_noise_std else 0)
+        self._q_noise = slice(0, widths[0])
+        self._v_noise = slice(widths[0], sum(widths))
+        self._scale = np.repeat([sensor.q_noise_std, sensor.v_noise_std], widths)
+        self._noise = np.empty((0, self._scale.size))
+        self._next = 0
+        self._vector_space = robot.is_vector_space
 
     def measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The (q, q̇) the controller sees at this sample, given the plant's true state."""
         s = self.sensor
-        q_m, v_m = q.copy(), v.copy()
+        q_m = q
         if s.encoder_counts and self._quantised.size:
             res = 2 * np.pi / s.encoder_counts
+            q_m = q.copy()
             q_m[self._quantised] = np.round(q_m[self._quantised] / res) * res
-        if s.q_noise_std:
-            q_m = self.robot.integrate(q_m, self._rng.normal(0.0, s.q_noise_std, v.size))
-        if s.v_noise_std:
-            v_m = v_m + self._rng.normal(0.0, s.v_noise_std, v.size)
+        if self._scale.size:
+            if self._next == len(self._noise):
+                self._noise = self._rng.standard_normal((NOISE_BLOCK, self._scale.size))
+                self._noise *= self._scale
+                self._next = 0
+            noise = self._noise[self._next]
+            self._next += 1
+            if s.q_noise_std:
+                dq = noise[self._q_noise]
+                q_m = q_m + dq if self._vector_space else self.robot.integrate(q_m, dq)
+            v_m = v + noise[self._v_noise] if s.v_noise_std else v
+        else:
+            v_m = v
+        q_m = q_m.copy() if q_m is q else q_m
+        v_m = v_m.copy() if v_m is v else v_m
         if not s.delay_steps:
             return q_m, v_m
         self._line.append((q_m, v_m))

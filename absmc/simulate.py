@@ -308,14 +308,19 @@ def _one_step_disturbance(model: Robot, rec: dict, fed: np.ndarray, h: float) ->
     y_k = (p_{k+1} − p_k)/h − τ_k − C_kᵀ q̇_k + G_k with p = M_c q̇ (docs/design.md §3.3):
     the one-step estimate the NDO itself is built on, here from the plant's true recorded
     state, so it needs no access to the plant's dynamics (a MuJoCo plant, a real robot). Row
-    k is the mean over period k; the last row repeats the one before.
+    k is the mean over period k; the last row repeats the one before. M_c q̇ is RNEA's
+    M q̈ + G at zero velocity and q̈ = q̇, minus G.
     """
     q, v = rec["q"], rec["v"]
-    p = np.array([model.mass_matrix(qk) @ vk for qk, vk in zip(q, v, strict=True)])
+    zero = np.zeros(model.nv)
+    p = np.empty_like(v)
+    beta = np.empty_like(v)
+    for k, (qk, vk) in enumerate(zip(q, v, strict=True)):
+        g = model.gravity(qk)
+        p[k] = model.inverse_dynamics(qk, zero, vk) - g
+        beta[k] = model.coriolis_matrix(qk, vk).T @ vk - g
     out = np.empty_like(rec["d"])
-    for k in range(len(out) - 1):
-        beta = model.coriolis_matrix(q[k], v[k]).T @ v[k] - model.gravity(q[k])
-        out[k] = (p[k + 1] - p[k]) / h - fed[k] - beta
+    out[:-1] = (p[1:] - p[:-1]) / h - fed[:-1] - beta[:-1]
     out[-1] = out[-2] if len(out) > 1 else 0.0
     return out
 
@@ -325,11 +330,12 @@ def _lumped_disturbance(model: Robot, plant: Robot, rec: dict, fed: np.ndarray) 
 
     The lumped d of docs/design.md §1 that an observer on the controller's model should
     estimate when it is fed the torques ``fed`` (N+1, nv) (commanded or applied);
-    evaluated once after the run, off the control loop.
+    evaluated once after the run, off the control loop: ABA on the plant, RNEA on the
+    controller's model.
     """
     out = np.empty_like(rec["d"])
-    for k in range(len(out)):
-        q, v = rec["q"][k], rec["v"][k]
-        a = plant.forward_dynamics(q, v, rec["tau_applied"][k] + rec["d"][k])
-        out[k] = model.mass_matrix(q) @ a + model.nonlinear_effects(q, v) - fed[k]
+    forcing = rec["tau_applied"] + rec["d"]
+    for k, (q, v) in enumerate(zip(rec["q"], rec["v"], strict=True)):
+        out[k] = model.inverse_dynamics(q, v, plant.forward_dynamics(q, v, forcing[k]))
+    out -= fed
     return out

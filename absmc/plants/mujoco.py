@@ -486,8 +486,7 @@ class MujocoPlant(Plant):
             return None
         if self._d is None:
             t = self.dt * self._k
-            self._d = _checked_disturbance(self._forcing.at_sample(self._k, t, self._q, self._v),
-                                           t, self.robot)
+            self._d = self._forcing.at_sample(self._k, t, self._q, self._v)
         return self._d
 
     def reset(self, q0, v0, *, periods: int | None = None) -> None:

@@ -145,8 +145,7 @@ class PinocchioPlant(Plant):
             return None
         if self._d is None:
             t = self.dt * self._k
-            self._d = _checked_disturbance(self._forcing.at_sample(self._k, t, self._q, self._v),
-                                           t, self.robot)
+            self._d = self._forcing.at_sample(self._k, t, self._q, self._v)
         return self._d
 
     def advance(self, tau: np.ndarray) -> None:
