@@ -1,11 +1,12 @@
 """Build absmc's optional compiled step, ``absmc._native``, from Pinocchio's headers.
 
-Everything else is in pyproject.toml. The extension instantiates Pinocchio's CRBA, Coriolis
-and gravity algorithms from the headers of the build environment's ``libpinocchio``, with
+Everything else is in pyproject.toml. The extension instantiates Pinocchio's CRBA, Coriolis,
+gravity and ABA algorithms from the headers of the build environment's ``libpinocchio``, with
 Eigen's headers from ``cmeel-eigen`` and Boost's from ``cmeel-boost`` (pyproject.toml's
-build requirements; about 1.5 minutes to compile). Without a C++ compiler, or without those
-headers, absmc installs without it and runs the same numbers on Pinocchio's Python bindings
-(absmc/native.py). ``ABSMC_BUILD_NATIVE=0`` skips it.
+build requirements), for the twelve joint kinds it rebuilds models from (about 40 s to
+compile; Pinocchio's default collection of 25 kinds took 3 minutes). Without a C++ compiler,
+or without those headers, absmc installs without it and runs the same numbers on Pinocchio's
+Python bindings (absmc/compiled/bridge.py). ``ABSMC_BUILD_NATIVE=0`` skips it.
 """
 
 import os
@@ -33,9 +34,9 @@ def _extensions() -> list[Extension]:
         return []
     return [Extension(
         "absmc._native", ["absmc/_native.cpp"], include_dirs=include_dirs, language="c++",
-        define_macros=[("NDEBUG", None), ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
-                       ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
-                       ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30")],
+        # boost::get of a joint kind outside the extension's collection (Pinocchio asks
+        # for mimic joints) answers "not this kind" instead of failing to compile
+        define_macros=[("NDEBUG", None), ("BOOST_VARIANT_USE_RELAXED_GET_BY_DEFAULT", None)],
         extra_compile_args=["-std=c++17", "-O3", "-g0", "-fvisibility=hidden", "-ffp-contract=off"],
         optional=True)]
 

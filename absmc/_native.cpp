@@ -37,7 +37,65 @@
 
 namespace pin = pinocchio;
 
+namespace absmc_native {
+
+// The joints absmc's arms have (the kinds of JointKind), and no others: Pinocchio's
+// algorithms are instantiated for each alternative of the joint variant, so a collection of
+// 12 instead of Pinocchio's default 25 (free flyer, spherical, composite, mimic, ...) keeps
+// the compile short.
+template<typename _Scalar, int _Options>
+struct ArmJointCollectionTpl {
+  typedef _Scalar Scalar;
+  static constexpr int Options = _Options;
+
+  typedef pinocchio::JointModelRevoluteTpl<Scalar, Options, 0> JointModelRX;
+  typedef pinocchio::JointModelRevoluteTpl<Scalar, Options, 1> JointModelRY;
+  typedef pinocchio::JointModelRevoluteTpl<Scalar, Options, 2> JointModelRZ;
+  typedef pinocchio::JointModelRevoluteUnalignedTpl<Scalar, Options> JointModelRevoluteUnaligned;
+  typedef pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 0> JointModelRUBX;
+  typedef pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 1> JointModelRUBY;
+  typedef pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 2> JointModelRUBZ;
+  typedef pinocchio::JointModelRevoluteUnboundedUnalignedTpl<Scalar, Options>
+      JointModelRevoluteUnboundedUnaligned;
+  typedef pinocchio::JointModelPrismaticTpl<Scalar, Options, 0> JointModelPX;
+  typedef pinocchio::JointModelPrismaticTpl<Scalar, Options, 1> JointModelPY;
+  typedef pinocchio::JointModelPrismaticTpl<Scalar, Options, 2> JointModelPZ;
+  typedef pinocchio::JointModelPrismaticUnalignedTpl<Scalar, Options> JointModelPrismaticUnaligned;
+
+  typedef boost::variant<JointModelRX, JointModelRY, JointModelRZ, JointModelRevoluteUnaligned,
+                         JointModelRUBX, JointModelRUBY, JointModelRUBZ,
+                         JointModelRevoluteUnboundedUnaligned, JointModelPX, JointModelPY,
+                         JointModelPZ, JointModelPrismaticUnaligned>
+      JointModelVariant;
+
+  typedef pinocchio::JointDataRevoluteTpl<Scalar, Options, 0> JointDataRX;
+  typedef pinocchio::JointDataRevoluteTpl<Scalar, Options, 1> JointDataRY;
+  typedef pinocchio::JointDataRevoluteTpl<Scalar, Options, 2> JointDataRZ;
+  typedef pinocchio::JointDataRevoluteUnalignedTpl<Scalar, Options> JointDataRevoluteUnaligned;
+  typedef pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 0> JointDataRUBX;
+  typedef pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 1> JointDataRUBY;
+  typedef pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 2> JointDataRUBZ;
+  typedef pinocchio::JointDataRevoluteUnboundedUnalignedTpl<Scalar, Options>
+      JointDataRevoluteUnboundedUnaligned;
+  typedef pinocchio::JointDataPrismaticTpl<Scalar, Options, 0> JointDataPX;
+  typedef pinocchio::JointDataPrismaticTpl<Scalar, Options, 1> JointDataPY;
+  typedef pinocchio::JointDataPrismaticTpl<Scalar, Options, 2> JointDataPZ;
+  typedef pinocchio::JointDataPrismaticUnalignedTpl<Scalar, Options> JointDataPrismaticUnaligned;
+
+  typedef boost::variant<JointDataRX, JointDataRY, JointDataRZ, JointDataRevoluteUnaligned,
+                         JointDataRUBX, JointDataRUBY, JointDataRUBZ,
+                         JointDataRevoluteUnboundedUnaligned, JointDataPX, JointDataPY,
+                         JointDataPZ, JointDataPrismaticUnaligned>
+      JointDataVariant;
+};
+
+}  // namespace absmc_native
+
+
 namespace {
+
+using Model = pin::ModelTpl<double, 0, absmc_native::ArmJointCollectionTpl>;
+using Data = pin::DataTpl<double, 0, absmc_native::ArmJointCollectionTpl>;
 
 // The law's kernel: (q, q̇, q_d, q̇_d, q̈_d, M, C, G, state, nq, nv) -> status. M and C are
 // Pinocchio's column-major matrices; ``state`` points to the kernel's own buffers, in the
@@ -110,11 +168,11 @@ bool take_or_raise(Buffer& b, PyObject* obj, Py_ssize_t n, const char* what, cha
 // ------------------------------------------------------------------------------ Model
 struct ModelObject {
   PyObject_HEAD
-  pin::Model* model;
-  pin::Data* data;  // for Model.dynamics (the tests' comparison)
+  Model* model;
+  Data* data;  // for Model.dynamics (the tests' comparison)
 };
 
-void add_joint(pin::Model& model, long kind, pin::JointIndex parent, const double* axis,
+void add_joint(Model& model, long kind, pin::JointIndex parent, const double* axis,
                const double* placement, const double* inertia, const std::string& name) {
   Eigen::Matrix3d R;
   for (int r = 0; r < 3; ++r)
@@ -172,7 +230,7 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
       !take_or_raise(inertias, inertias_o, 10 * nj, "inertias") ||
       !take_or_raise(gravity, gravity_o, 3, "gravity"))
     return -1;
-  auto* model = new pin::Model();
+  auto* model = new Model();
   try {
     for (Py_ssize_t i = 0; i < nj; ++i) {
       const long kind = kinds.longs()[i];
@@ -199,7 +257,7 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
   for (int k = 0; k < model->nv; ++k) model->armature[k] = armature.doubles()[k];
   for (int k = 0; k < 3; ++k) model->gravity.linear()[k] = gravity.doubles()[k];
   self->model = model;
-  self->data = new pin::Data(*model);
+  self->data = new Data(*model);
   return 0;
 }
 
@@ -222,8 +280,8 @@ PyObject* model_dynamics(ModelObject* self, PyObject* const* args, Py_ssize_t na
     PyErr_SetString(PyExc_TypeError, "dynamics(q, v, M, C, G) takes 5 arrays");
     return nullptr;
   }
-  const pin::Model& m = *self->model;
-  pin::Data& d = *self->data;
+  const Model& m = *self->model;
+  Data& d = *self->data;
   const Py_ssize_t nq = m.nq, nv = m.nv;
   Buffer q, v, M, C, G;
   if (!take_or_raise(q, args[0], nq, "q") || !take_or_raise(v, args[1], nv, "v") ||
@@ -266,7 +324,7 @@ PyTypeObject ModelType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 struct StepObject {
   PyObject_HEAD
   ModelObject* owner;       // keeps the model alive
-  pin::Data* data;          // this step's own workspace
+  Data* data;          // this step's own workspace
   LawKernel law;
   bool vector_space;        // z1 = q − q_d; else z1 = q ⊖ q_d (pin::difference) here
   Py_buffer z1;             // where q ⊖ q_d goes (nv values)
@@ -340,7 +398,7 @@ int step_init(StepObject* self, PyObject* args, PyObject*) {
   }
   Py_INCREF(model_o);
   self->owner = owner;
-  self->data = new pin::Data(*owner->model);
+  self->data = new Data(*owner->model);
   self->law = reinterpret_cast<LawKernel>(static_cast<std::uintptr_t>(address));
   self->vector_space = vector_space != 0;
   return 0;
@@ -357,8 +415,8 @@ PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
     PyErr_SetString(PyExc_TypeError, "run(q, v, q_d, v_d, a_d) takes 5 arrays");
     return nullptr;
   }
-  const pin::Model& m = *self->owner->model;
-  pin::Data& d = *self->data;
+  const Model& m = *self->owner->model;
+  Data& d = *self->data;
   const Py_ssize_t nq = m.nq, nv = m.nv;
   Buffer q, v, q_d, v_d, a_d;
   if (!q.take_vector(args[0], nq) || !v.take_vector(args[1], nv) ||
@@ -395,7 +453,7 @@ PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 struct PlantObject {
   PyObject_HEAD
   ModelObject* owner;
-  pin::Data* data;
+  Data* data;
   PyObject* out_o[2];  // the step's result q_next (nq,), q̇_next (nv,)
   Py_buffer out[2];
   // scratch: the stage state (q_s, q̇_s), q̇₂, q̇₃, q̈₁…q̈₃, the stage torque, a tangent step
@@ -447,7 +505,7 @@ int plant_init(PlantObject* self, PyObject* args, PyObject*) {
   }
   Py_INCREF(model_o);
   self->owner = owner;
-  self->data = new pin::Data(*owner->model);
+  self->data = new Data(*owner->model);
   self->q_s = new Eigen::VectorXd(nq);
   for (Eigen::VectorXd** x : {&self->v_s, &self->v2, &self->v3, &self->a1, &self->a2,
                               &self->a3, &self->tau_d, &self->dq})
@@ -470,8 +528,8 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
     PyErr_SetString(PyExc_TypeError, "step(q, v, tau, h, d_first, d_time, k) takes 7 arguments");
     return nullptr;
   }
-  const pin::Model& m = *self->owner->model;
-  pin::Data& data = *self->data;
+  const Model& m = *self->owner->model;
+  Data& data = *self->data;
   const Py_ssize_t nq = m.nq, n = m.nv;
   const double h = PyFloat_AsDouble(args[3]);
   if (h == -1.0 && PyErr_Occurred()) return nullptr;
