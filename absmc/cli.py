@@ -634,6 +634,7 @@ def _cmd_montecarlo(args) -> int:
     from absmc.montecarlo import (
         MonteCarloConfig,
         percentiles,
+        retried_line,
         run_sweep,
         summary_table,
         write_outputs,
@@ -661,10 +662,11 @@ def _cmd_montecarlo(args) -> int:
         t0 = time.perf_counter()
         rows = run_sweep(config, scheduler=args.scheduler, workers=args.workers,
                          progress=Progress())
-        paths = write_outputs(run, config, rows)
+        paths = write_outputs(run, config, rows, retried=rows.retried)
     sys.stderr.flush()
     print()
     print(summary_table(percentiles(rows, controllers)))
+    print(retried_line(rows.retried))
     print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
           f"in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0

@@ -8,6 +8,11 @@ controller on the same draw. Trials run on a Dask distributed cluster: a
 ``tcp://HOST:PORT`` — the same code path either way. A URDF path is sent to the workers
 as an absolute path: they read the file (and its meshes) there, so a remote worker needs
 it at the same place, e.g. on a shared filesystem.
+
+A worker pays its warm-up (imports, the robot's URDF, the numba kernels loaded from their
+cache) once, at its first trial: the robot is cached in the worker process and numba
+keeps what it compiled or loaded there. A worker that dies mid-sweep loses no trial: Dask
+reruns its trials elsewhere, and the sweep counts them (:attr:`Sweep.retried`).
 """
 
 from __future__ import annotations
@@ -18,7 +23,10 @@ import functools
 import logging
 import math
 import socket
+import threading
 import time
+import uuid
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -39,6 +47,8 @@ CONNECT_TIMEOUT_S = 5.0
 NO_WORKER_TIMEOUT_S = 30.0
 #: How often a sweep waiting for trials checks its scheduler and workers [s].
 POLL_S = 0.5
+#: Scheduler event topic where each trial, as it starts on a worker, logs [sweep id, trial].
+STARTED_TOPIC = "absmc-trial-started"
 
 
 class ClusterError(AbsmcError, RuntimeError):
@@ -102,8 +112,23 @@ def _is_path(spec: str) -> bool:
     return bool(Path(spec).suffix) or "/" in spec
 
 
-@functools.lru_cache(maxsize=4)
+_ROBOT_LOCK = threading.Lock()
+
+
 def _robot(spec: str):
+    """Robot ``spec`` for one trial: loaded once per process, then copied.
+
+    The copy has its own Pinocchio data, so trials running in threads of one worker share
+    no buffers; the lock makes a worker of several threads load the robot once.
+    """
+    with _ROBOT_LOCK:
+        robot = _loaded_robot(spec)
+    return robot.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _loaded_robot(spec: str):
+    """Robot ``spec`` loaded here (once per process, see :func:`_robot`)."""
     from absmc.robot import load_robot
 
     if _is_path(spec) and not Path(spec).exists():
@@ -160,10 +185,44 @@ def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
     return rows
 
 
+def _trial_on_worker(config: MonteCarloConfig, trial: int, sweep: str) -> list[dict]:
+    """:func:`run_trial` on a Dask worker, after telling the scheduler that it starts.
+
+    The event (topic :data:`STARTED_TOPIC`) lets the sweep count the trials that started
+    more than once: those Dask reran after losing the worker running them.
+    """
+    from distributed import get_worker
+
+    get_worker().log_event(STARTED_TOPIC, [sweep, trial])
+    return run_trial(config, trial)
+
+
+class Sweep(list):
+    """A finished sweep: its rows (it is their list) and how many trials were retried.
+
+    The rows, one per (trial, controller), are sorted by trial then controller order.
+
+    Attributes:
+        retried: Trials that started more than once: Dask reran them elsewhere after the
+            worker running them (or holding their result) was lost. 0 normally. A trial
+            whose worker died within milliseconds of starting it, before its start event
+            left, is not counted.
+    """
+
+    def __init__(self, rows: list[dict], retried: int):
+        super().__init__(rows)
+        self.retried = retried
+
+
+def retried_line(retried: int) -> str:
+    """The summary's line of :attr:`Sweep.retried`: "N trials retried after a lost worker"."""
+    return f"{retried} trial{'' if retried == 1 else 's'} retried after a lost worker"
+
+
 def run_sweep(config: MonteCarloConfig, scheduler: str | None = None, workers: int = 2,
               progress: Callable[[str, float], None] | None = None, *,
-              no_worker_timeout: float | None = None) -> list[dict]:
-    """All trials on a Dask cluster, rows sorted by (trial, controller order).
+              no_worker_timeout: float | None = None) -> Sweep:
+    """All trials on a Dask cluster, and how many of them were retried.
 
     Args:
         config: The sweep. A URDF path in ``config.robot`` is made absolute here.
@@ -173,6 +232,10 @@ def run_sweep(config: MonteCarloConfig, scheduler: str | None = None, workers: i
         progress: Called with ("trials", fraction done).
         no_worker_timeout: Give up after the cluster has had no worker this long [s];
             ``NO_WORKER_TIMEOUT_S`` by default.
+
+    Returns:
+        The rows, sorted by (trial, controller order), as a list that also holds the
+        count of retried trials (:attr:`Sweep.retried`).
 
     Raises:
         ConfigurationError: A bad ``scheduler`` address or ``workers`` count, or the
@@ -194,16 +257,17 @@ def run_sweep(config: MonteCarloConfig, scheduler: str | None = None, workers: i
             try:
                 if cluster is not None:
                     cluster.scale(int(workers))  # in the background: an interrupt stops them
-                rows = _gather(client, config, progress,
-                               NO_WORKER_TIMEOUT_S if no_worker_timeout is None
-                               else no_worker_timeout, scheduler or "of the local cluster")
+                rows, retried = _gather(client, config, progress,
+                                        NO_WORKER_TIMEOUT_S if no_worker_timeout is None
+                                        else no_worker_timeout,
+                                        scheduler or "of the local cluster")
             finally:
                 client.close()
         finally:
             if cluster is not None:
                 cluster.close()
     order = {c: i for i, c in enumerate(config.controllers)}
-    return sorted(rows, key=lambda r: (r["trial"], order[r["controller"]]))
+    return Sweep(sorted(rows, key=lambda r: (r["trial"], order[r["controller"]])), retried)
 
 
 @contextlib.contextmanager
@@ -278,12 +342,26 @@ def _probe(scheduler: str) -> None:
 
 
 def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float,
-            scheduler: str) -> list[dict]:
-    """Every trial's rows, failing in bounded time when the cluster does."""
+            scheduler: str) -> tuple[list[dict], int]:
+    """Every trial's rows and the count of retried trials; fails in bounded time.
+
+    Fails (:class:`ClusterError`) when the cluster does. A trial's future is released
+    once its rows are here: a worker lost later then costs no rerun of the trials whose
+    results it still held.
+    """
     from distributed import CancelledError, wait
 
-    futures = client.map(run_trial, [config] * config.trials, range(config.trials),
-                         pure=False)
+    sweep = uuid.uuid4().hex
+    starts = Counter()
+
+    def started(event):  # on the client's event loop, before the trial's result arrives
+        sweep_id, trial = event[1]
+        if sweep_id == sweep:
+            starts[trial] += 1
+
+    client.subscribe_topic(STARTED_TOPIC, started)
+    futures = client.map(_trial_on_worker, [config] * config.trials, range(config.trials),
+                         [sweep] * config.trials, pure=False)
     trial_of = {f.key: i for i, f in enumerate(futures)}
     pending, rows, done_count = set(futures), [], 0
     idle_since = None
@@ -297,6 +375,7 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
             raise ClusterError(lost) from None
         for future in done:
             rows.extend(_rows(future, trial_of[future.key], scheduler))
+            future.release()
             done_count += 1
             if progress is not None:
                 progress("trials", done_count / config.trials)
@@ -317,7 +396,8 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
             raise ClusterError(f"the Dask cluster has had no worker for {no_worker_timeout:g} s "
                                f"({done_count} of {config.trials} trials done): its last "
                                "worker died or none joined")
-    return rows
+    client.unsubscribe_topic(STARTED_TOPIC)
+    return rows, sum(n > 1 for n in starts.values())
 
 
 def _rows(future, trial: int, scheduler: str) -> list[dict]:
@@ -364,8 +444,12 @@ def summary_table(stats: dict) -> str:
 
 
 def write_outputs(out: str | Path | RunFolder, config: MonteCarloConfig,
-                  rows: list[dict]) -> dict[str, Path]:
+                  rows: list[dict], *, retried: int = 0) -> dict[str, Path]:
     """Write trials.csv, boxplot.png, summary.md and summary.json into ``out``.
+
+    ``retried`` (:attr:`Sweep.retried`) goes into summary.md (:func:`retried_line`) and
+    summary.json (``retried_trials``); trials.csv holds only the trials' own numbers, the
+    same whichever cluster ran them.
 
     The files replace an earlier ``absmc montecarlo`` run in ``out`` all at once, or, if
     writing fails, not at all (:func:`~absmc.output.run_folder`); ``out`` may also be an
@@ -379,10 +463,11 @@ def write_outputs(out: str | Path | RunFolder, config: MonteCarloConfig,
             another command's run, or another absmc run is writing it.
     """
     with writing(out, "montecarlo") as run:
-        return run.final(_write_files(run.path, config, rows))
+        return run.final(_write_files(run.path, config, rows, retried))
 
 
-def _write_files(out: Path, config: MonteCarloConfig, rows: list[dict]) -> dict[str, Path]:
+def _write_files(out: Path, config: MonteCarloConfig, rows: list[dict],
+                 retried: int) -> dict[str, Path]:
     stats = percentiles(rows, config.controllers)
     paths = {}
     fields = list(rows[0])
@@ -397,9 +482,10 @@ def _write_files(out: Path, config: MonteCarloConfig, rows: list[dict]) -> dict[
     paths["boxplot.png"] = write_atomically(out / "boxplot.png",
                                             lambda p: _boxplot(rows, config.controllers, p))
     paths["summary.md"] = write_text(out / "summary.md", f"# absmc montecarlo {config.robot}"
-                                     f"\n\n{summary_table(stats)}\n")
+                                     f"\n\n{summary_table(stats)}\n\n"
+                                     f"{retried_line(retried)}\n")
     paths["summary.json"] = write_json(out / "summary.json", {
-        "config": asdict(config), "percentiles": _finite(stats)})
+        "config": asdict(config), "percentiles": _finite(stats), "retried_trials": retried})
     return paths
 
 

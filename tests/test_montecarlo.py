@@ -60,8 +60,11 @@ def test_montecarlo_command_writes_table_csv_and_boxplot(tmp_path, capsys):
         assert len(list(csv.DictReader(f))) == 2
     assert (out / "boxplot.png").stat().st_size > 0
     doc = json.loads((out / "summary.json").read_text())
-    assert doc["percentiles"]["ndo_absmc"]["trials"] == 2
-    assert "| ndo_absmc | rms_error_rad |" in capsys.readouterr().out
+    assert doc["percentiles"]["ndo_absmc"]["trials"] == 2 and doc["retried_trials"] == 0
+    assert "0 trials retried after a lost worker" in (out / "summary.md").read_text()
+    stdout = capsys.readouterr().out
+    assert "| ndo_absmc | rms_error_rad |" in stdout
+    assert stdout.splitlines()[-2] == "0 trials retried after a lost worker"
 
 
 def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
