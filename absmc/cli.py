@@ -402,13 +402,17 @@ def _viz_arguments(p) -> None:
     p.add_argument("--open", action="store_true", help="open the replay in a browser")
 
 
+def _joints(args) -> str | list[str]:
+    """``--joints``: ``"default"``, ``"all"`` or the list of names."""
+    if not args.joints:
+        return "default"
+    return "all" if args.joints == "all" else [j.strip() for j in args.joints.split(",")]
+
+
 def _load(args):
     from absmc.robot import load_robot
 
-    joints = "default"
-    if args.joints:
-        joints = "all" if args.joints == "all" else [j.strip() for j in args.joints.split(",")]
-    robot = load_robot(args.robot, joints=joints, mount_fixed=args.mount_fixed)
+    robot = load_robot(args.robot, joints=_joints(args), mount_fixed=args.mount_fixed)
     _stop.check()  # a Ctrl-C that trimesh's import swallowed
     return robot
 
@@ -642,10 +646,13 @@ def _cmd_montecarlo(args) -> int:
     from absmc.output import run_folder
 
     controllers = tuple(c.strip() for c in args.controller.split(","))
+    joints = _joints(args)
     config = MonteCarloConfig(robot=str(args.robot), trials=args.n, seed=args.seed,
                               duration=args.duration, mass_error=args.mass_error / 100.0,
                               q_noise_std=args.q_noise, v_noise_std=args.v_noise,
-                              controllers=controllers)
+                              controllers=controllers,
+                              joints=joints if isinstance(joints, str) else tuple(joints),
+                              mount_fixed=args.mount_fixed)
     from absmc.track import TrackScenario
 
     TrackScenario(duration=config.duration, controllers=controllers,

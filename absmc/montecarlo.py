@@ -87,6 +87,9 @@ class MonteCarloConfig:
         q_noise_std: Position noise std [rad].
         v_noise_std: Velocity noise std [rad/s].
         controllers: Short names of the controllers each trial runs.
+        joints: The joints to control (``load_robot``'s ``joints``: ``"default"``, ``"all"``
+            or a tuple of names); the others are locked.
+        mount_fixed: Fix a floating-base example-robot-data robot to the world.
     """
 
     robot: str
@@ -98,6 +101,8 @@ class MonteCarloConfig:
     q_noise_std: float = 1e-5
     v_noise_std: float = 1e-4
     controllers: tuple[str, ...] = ("ndo_absmc", "absmc")
+    joints: str | tuple[str, ...] = "default"
+    mount_fixed: bool = False
 
     def __post_init__(self):
         from absmc.sensors import check_seed
@@ -115,19 +120,20 @@ def _is_path(spec: str) -> bool:
 _ROBOT_LOCK = threading.Lock()
 
 
-def _robot(spec: str):
-    """Robot ``spec`` for one trial: loaded once per process, then copied.
+def _robot(config: MonteCarloConfig):
+    """The sweep's robot for one trial: loaded once per process, then copied.
 
     The copy has its own Pinocchio data, so trials running in threads of one worker share
     no buffers; the lock makes a worker of several threads load the robot once.
     """
     with _ROBOT_LOCK:
-        robot = _loaded_robot(spec)
+        robot = _loaded_robot(config.robot, config.joints, config.mount_fixed)
     return robot.copy()
 
 
 @functools.lru_cache(maxsize=4)
-def _loaded_robot(spec: str):
+def _loaded_robot(spec: str, joints: str | tuple[str, ...] = "default",
+                  mount_fixed: bool = False):
     """Robot ``spec`` loaded here (once per process, see :func:`_robot`)."""
     from absmc.robot import load_robot
 
@@ -135,7 +141,8 @@ def _loaded_robot(spec: str):
         raise RobotModelError(
             f"URDF file not found on {socket.gethostname()}, where this trial runs: {spec} "
             "(Dask workers read the URDF at the path the client gave, made absolute)")
-    return load_robot(spec)
+    return load_robot(spec, joints=joints if isinstance(joints, str) else list(joints),
+                      mount_fixed=mount_fixed)
 
 
 def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
@@ -155,7 +162,7 @@ def run_trial(config: MonteCarloConfig, trial: int) -> list[dict]:
     from absmc.track import TrackScenario, run_track, track_metrics
 
     seed = config.seed + trial
-    robot = _robot(config.robot)
+    robot = _robot(config)
     rows = []
     for name in config.controllers:
         scenario = TrackScenario(
