@@ -8,6 +8,8 @@ For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
     absmc._native when it is built, and ndo_absmc on Pinocchio's bindings (ABSMC_NATIVE=0);
 (c) one closed-loop simulation period (controller plus the plant's RK4 substeps);
 (d) a 10 s run at 1 kHz end to end, as a real-time factor;
+(e) one trial of ``absmc montecarlo ur5`` against its compiled stepping, and a sweep of
+    ``--sweep-trials`` trials on the two local workers against trials × stepping ÷ workers;
 
 with the ratios (b)/(a) and (c)/(the plant's ABA calls, bare), the plain NumPy step of
 tests/reference_impl.py when it is importable, numba's import and compile costs, and the
@@ -17,7 +19,7 @@ sides timed in the same round, since the machine is noisy.
 
 Usage::
 
-    python scripts/benchmark.py [--json benchmark.json] [--rounds 31]
+    python scripts/benchmark.py [--json benchmark.json] [--rounds 31] [--sweep-trials 1000]
 """
 
 from __future__ import annotations
@@ -280,6 +282,83 @@ def mujoco_ur5(rounds: int) -> dict:
             "substeps": substeps}
 
 
+def _trial_stepping(config, trial: int) -> float:
+    """Trial ``trial``'s compiled stepping [s]: its periods as a loop of the compiled calls.
+
+    Each controller of the trial on the trial's plant (mass error, disturbance, substeps,
+    torque limits, safety layer as :func:`absmc.montecarlo.run_trial` has them), the loop
+    calling only ``ctrl(q, q̇, q_d, q̇_d, q̈_d)`` and ``plant.advance(τ)``: no sensor noise,
+    no recording, no metrics.
+    """
+    from absmc.montecarlo import _robot
+    from absmc.track import plant_robot, track_setup
+
+    robot = _robot(config)
+    seed = config.seed + trial
+    scenario = TrackScenario(duration=config.duration, dt=config.dt, seed=seed,
+                             mass_error=config.mass_error)
+    setup = track_setup(robot, seed, config.duration)
+    plant_model = plant_robot(robot, scenario)
+    n = int(round(config.duration / config.dt))
+    q_d, v_d, a_d = setup.reference.sample(config.dt * np.arange(n + 1), robot.nq, robot.nv)
+    gains = absmc.Gains.for_robot(robot)
+    total = 0.0
+    for name in config.controllers:
+        ctrl = absmc.make_controller(name, robot, gains, config.dt, safety=scenario.safety)
+        plant = PinocchioPlant(plant_model, config.dt, disturbance=setup.disturbance,
+                               substeps=scenario.substeps, torque_limit=scenario.torque_limit)
+        ctrl.reset(setup.q0, np.zeros(robot.nv))
+        plant.reset(setup.q0, np.zeros(robot.nv), periods=n)
+        t0 = time.perf_counter()
+        for k in range(n):
+            plant.advance(ctrl(plant.q, plant.v, q_d[k], v_d[k], a_d[k]))
+        total += time.perf_counter() - t0
+    return total
+
+
+def montecarlo_trial(rounds: int) -> dict:
+    """One trial of ``absmc montecarlo ur5`` against its compiled stepping, same round [s].
+
+    The trial (:func:`absmc.montecarlo.run_trial`: set-up, sensor noise, the seeded
+    disturbance, recording, the lumped disturbance, metrics; two controllers × 5 s) and
+    :func:`_trial_stepping` of the same draw are timed one after the other in each of
+    ``rounds`` rounds (at least 3, at most 9); the ratio is the median of per-round ratios.
+    """
+    from absmc.montecarlo import MonteCarloConfig, run_trial
+
+    config = MonteCarloConfig(robot="ur5")
+    run_trial(config, 0)  # warm-up: robot, kernels
+    _trial_stepping(config, 0)
+    trials, steps = [], []
+    for i in range(min(max(rounds, 3), 9)):
+        t0 = time.perf_counter()
+        run_trial(config, i)
+        trials.append(time.perf_counter() - t0)
+        steps.append(_trial_stepping(config, i))
+    return {"trial_s": float(np.median(trials)), "stepping_s": float(np.median(steps)),
+            "trial_over_stepping": float(np.median(np.array(trials) / np.array(steps))),
+            "periods": 2 * int(round(config.duration / config.dt))}
+
+
+def montecarlo_sweep(trials: int, stepping_s: float, workers: int = 2) -> dict:
+    """``absmc montecarlo ur5 -n trials`` on a local cluster of ``workers`` against its floor.
+
+    The floor is trials × one trial's compiled stepping ÷ workers (``stepping_s`` from
+    :func:`montecarlo_trial`); the sweep's time runs from the call to the last trial's row,
+    cluster start and each worker's warm-up included.
+    """
+    from absmc.montecarlo import MonteCarloConfig, run_sweep
+
+    config = MonteCarloConfig(robot="ur5", trials=trials)
+    t0 = time.perf_counter()
+    rows = run_sweep(config, workers=workers)
+    wall = time.perf_counter() - t0
+    assert len(rows) == trials * len(config.controllers)
+    floor = trials * stepping_s / workers
+    return {"trials": trials, "workers": workers, "sweep_s": wall, "floor_s": floor,
+            "sweep_over_floor": wall / floor, "trials_per_s_per_core": trials / wall / workers}
+
+
 def startup_costs() -> dict:
     """``import absmc``, and a first controller's first step, numba's cache warm and cold [s]."""
     code = ("import time; t0 = time.perf_counter(); import absmc; t1 = time.perf_counter(); "
@@ -342,6 +421,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", default="benchmark.json", help="where to write the numbers")
     parser.add_argument("--rounds", type=int, default=31, help="timing rounds per number")
+    parser.add_argument("--sweep-trials", type=int, default=1000,
+                        help="trials of the timed absmc montecarlo ur5 sweep (0: none)")
     args = parser.parse_args(argv)
     results = []
     for name in ROBOTS:
@@ -349,11 +430,15 @@ def main(argv=None) -> None:
         print(json.dumps(results[-1], indent=1), flush=True)
     mj = mujoco_ur5(args.rounds)
     print(f"mujoco: {json.dumps(mj)}", flush=True)
+    mc = montecarlo_trial(args.rounds)
+    if args.sweep_trials:
+        mc["sweep"] = montecarlo_sweep(args.sweep_trials, mc["stepping_s"])
+    print(f"montecarlo: {json.dumps(mc)}", flush=True)
     startup = startup_costs()
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
            "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
-           "mujoco_ur5": mj}
+           "mujoco_ur5": mj, "montecarlo_ur5": mc}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))
@@ -377,6 +462,15 @@ def main(argv=None) -> None:
         print(f"MuJoCo plant, 10 s UR5 run of ndo_absmc: {mj['run_s']:.2f} s, "
               f"{mj['run_over_bare']:.2f} × the same mj_step calls bare "
               f"({mj['bare_mj_step_s']:.2f} s)")
+    print(f"Monte Carlo trial (ur5, 2 controllers × 5 s): {mc['trial_s']:.2f} s, "
+          f"{mc['trial_over_stepping']:.2f} × its compiled stepping ({mc['stepping_s']:.2f} s: "
+          "the same periods as a loop of ctrl(...) and plant.advance(τ) alone)")
+    if "sweep" in mc:
+        sw = mc["sweep"]
+        print(f"absmc montecarlo ur5 -n {sw['trials']} on {sw['workers']} local workers: "
+              f"{sw['sweep_s']:.0f} s, {sw['sweep_over_floor']:.2f} × the floor "
+              f"({sw['floor_s']:.0f} s = trials × stepping ÷ workers), "
+              f"{sw['trials_per_s_per_core']:.2f} trials/s per core")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")

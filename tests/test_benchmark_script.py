@@ -20,7 +20,7 @@ def test_benchmark_writes_every_number(tmp_path, capsys):
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)
     out = tmp_path / "bench.json"
-    benchmark.main(["--rounds", "1", "--json", str(out)])
+    benchmark.main(["--rounds", "1", "--json", str(out), "--sweep-trials", "2"])
     doc = json.loads(out.read_text())
     assert [r["robot"] for r in doc["robots"]] == ["paper", "ur5", "xarm7"]
     for r in doc["robots"]:
@@ -32,5 +32,9 @@ def test_benchmark_writes_every_number(tmp_path, capsys):
         assert math.isfinite(r["kernel_work_over_a"])  # a difference: one round may be noisy
     assert set(doc["startup"]) == {"import_absmc_s", "first_step_warm_cache_s",
                                    "first_step_cold_cache_s"}
+    mc = doc["montecarlo_ur5"]
+    for key in ("trial_s", "stepping_s", "trial_over_stepping"):
+        assert math.isfinite(mc[key]) and mc[key] > 0, key
+    assert mc["sweep"]["trials"] == 2 and mc["sweep"]["sweep_over_floor"] > 0
     printed = capsys.readouterr().out
     assert "| ur5 (6 joints) |" in printed and f"wrote {out}" in printed
