@@ -119,8 +119,6 @@ def test_bad_eps_or_dt_refused(bad):
 
 
 def test_eigenvalue_checks_skip_only_what_cannot_raise_the_sups():
-    from absmc.compiled.layout import OM_MREF
-
     n, rng = 6, np.random.default_rng(2)
     obs = absmc.NonlinearDisturbanceObserver(eps=10.0, dt=H, mdot_check_every=1)
     obs.reset(n)
@@ -128,18 +126,19 @@ def test_eigenvalue_checks_skip_only_what_cannot_raise_the_sups():
     M0 = Q @ np.diag([10.0, 5, 4, 3, 2, 1]) @ Q.T
     skew = rng.normal(size=(n, n))
     C0 = 0.5 * Q @ np.diag([8.0, -3, 2, 1, -1, 0.5]) @ Q.T + (skew - skew.T)
-    uu = np.outer(Q[:, 0], Q[:, 0])  # moving along the top eigenvector makes Weyl's bound tight
+    uu = np.outer(Q[:, 0], Q[:, 0])  # moving along the top eigenvector: the sups rise in bursts
     mdot_sup = m_max_sup = 0.0
-    exact = 0
+    rises = 0
     zero = np.zeros(n)
     for i in range(600):
         a = 2 * (1 + i / 600) * np.sin(0.1 * i)  # swings, each a little wider than the last
         M, C = M0 + a * uu, C0 + 0.5 * a * uu
-        M_ref = obs.state.om[OM_MREF].copy()
         obs.update(zero, absmc.DynamicsTerms(M, np.linalg.inv(M), C, zero, zero), zero)
-        exact += not np.array_equal(obs.state.om[OM_MREF], M_ref)  # an eigenproblem solved
-        mdot_sup = max(mdot_sup, np.abs(np.linalg.eigvalsh(C + C.T)).max())
-        m_max_sup = max(m_max_sup, np.linalg.eigvalsh(M)[-1])
+        mdot, m_max = np.abs(np.linalg.eigvalsh(C + C.T)).max(), np.linalg.eigvalsh(M)[-1]
+        rises += int(mdot > mdot_sup) + int(m_max > m_max_sup)
+        mdot_sup, m_max_sup = max(mdot_sup, mdot), max(m_max_sup, m_max)
         assert obs.mdot_norm_sup == pytest.approx(mdot_sup, rel=1e-12)
         assert obs.m_max_sup == pytest.approx(m_max_sup, rel=1e-12)
-    assert exact < 300  # most eigenvalue problems were skipped, none that mattered
+    # an eigenvalue problem is solved only where a sup rose (to rounding): most are skipped
+    assert obs.state.eigenproblems_solved <= rises + 5
+    assert obs.state.eigenproblems_solved < 300  # of 1200 (two sups, 600 samples)

@@ -7,10 +7,13 @@ control law, observer and adaptive law) is one compiled call on preallocated buf
 out by :mod:`absmc.compiled.layout` (the only place that says which row holds what).
 
 The arithmetic is the one of the plain NumPy formulas, written element by element in the
-same order; only the small linear algebra differs in rounding: a Cholesky solve for M⁻¹ s
-in place of Pinocchio's M⁻¹, an LU of M + hεX (partial pivoting) applied to one vector in
-place of the gain matrix K = I − M (M + hεX)⁻¹, and Jacobi rotations for the eigenvalues
-of the ‖Ṁ‖ check. A 10 s paper run matches the plain version to 1e-13.
+same order; only the linear algebra differs in rounding. It follows the kinematic tree
+(docs/design.md §8.6): M and C are read on the tree's sparsity pattern only; M⁻¹ s comes
+from M's LᵀDL factors (Featherstone's LTDL) in place of Pinocchio's M⁻¹, and the gain
+K = I − M (M + hεX)⁻¹ from factors of M + hεX that keep the tree's pattern, applied to one
+vector; both cost O(Σ depth²), not O(n³). The ‖Ṁ‖ and λmax(M) checks decide by LᵀDL
+inertia tests whether a sup can rise, and compute an eigenvalue (Jacobi rotations) only
+when it does. A 10 s paper run matches the plain version to 1e-13.
 
 This module imports numba, so absmc imports it on first use only (``import absmc`` stays
 light). The kernels are compiled once per machine and cached next to this file (or in
@@ -26,7 +29,6 @@ import numpy as np
 
 from absmc.compiled.layout import (
     C1,
-    CHOL,
     CS_APPLIED,
     CS_DT,
     CS_HAS_TAU,
@@ -45,35 +47,35 @@ from absmc.compiled.layout import (
     FAULT_VELOCITY,
     GAMMA,
     K1,
+    M_FACTOR,
+    M_G,
     M_SYM,
     NLE,
     O_BNEW,
     O_BPREV,
     O_DHAT,
     O_DNEW,
+    O_G,
     O_P,
-    O_PIV,
+    O_PARENT,
     O_PPREV,
     O_R,
     O_ROWS,
     O_X,
     OM_A,
-    OM_AREF,
-    OM_HEPSX,
-    OM_LU,
+    OM_FACTOR,
     OM_MATS,
-    OM_MPREV,
-    OM_MREF,
     OM_Z,
     OS_COUNT,
     OS_DT,
     OS_EVERY,
     OS_HAS_PREV,
-    OS_MDOT_REF,
+    OS_HEPS,
     OS_MDOT_SUP,
-    OS_MMAX_REF,
     OS_MMAX_SUP,
     OS_SIZE,
+    OS_SOLVED,
+    PARENT,
     RHO,
     S_NEW,
     SS_COUNT,
@@ -169,94 +171,123 @@ def _inputs_ok(q, v, q_d, v_d, a_d, nq, nv):
 
 
 @nb.njit(**_JIT)
-def _symmetrise_upper(A, out):
-    """Out = triu(A) + triu(A, 1)ᵀ (Pinocchio's CRBA defines the upper triangle)."""
+def _symmetrise_upper(A, parent, out):
+    """Out = triu(A) + triu(A, 1)ᵀ on the tree's pattern (CRBA fills the upper triangle).
+
+    M_ij = 0 unless one of i, j is an ancestor of the other; ``out`` keeps its zeros there.
+    """
+    for i in range(A.shape[0]):
+        out[i, i] = A[i, i]
+        j = parent[i]
+        while j >= 0:
+            out[i, j] = out[j, i] = A[j, i]
+            j = parent[j]
+
+
+@nb.njit(**_JIT)
+def _tree_matvec(A, parent, x, out, transpose):
+    """Out = A x (or Aᵀ x) for A zero off the tree's pattern; O(Σ depth) (docs/design.md §8.6)."""
     n = A.shape[0]
     for i in range(n):
-        for j in range(i, n):
-            out[i, j] = A[i, j]
-            out[j, i] = A[i, j]
-
-
-@nb.njit(**_JIT)
-def _matvec(A, x, out):
-    """Out = A x."""
-    n = A.shape[0]
+        out[i] = A[i, i] * x[i]
     for i in range(n):
-        acc = 0.0
-        for j in range(x.shape[0]):
-            acc += A[i, j] * x[j]
-        out[i] = acc
+        j = parent[i]
+        while j >= 0:
+            a, b = (A[j, i], A[i, j]) if transpose else (A[i, j], A[j, i])
+            out[i] += a * x[j]
+            out[j] += b * x[i]
+            j = parent[j]
 
 
 @nb.njit(**_JIT)
-def _cholesky_solve(A, L, b, x):
-    """X = A⁻¹ b for symmetric positive definite A (L: scratch for its Cholesky factor)."""
+def _tree_factor(A, parent, heps, F, g):
+    """F, g ← the factors of A + hεX, X the lower-triangular ones (docs/design.md §8.6).
+
+    A is symmetric and zero off the tree's pattern; only the pattern is read (A may be F).
+    Eliminating from the last coordinate to the first (leaves first, the order of
+    Featherstone's LTDL) gives A + hεX = U D L without fill-in: U unit upper triangular with
+    the tree's pattern (in F above the diagonal), D⁻¹ in F's diagonal, L unit lower triangular
+    with L_jm = F_jm for m an ancestor of j, plus g_j for every m < j. A Schur complement
+    keeps the form T + (hε + w_i) in row i left of and on the diagonal, T + w_i right of it
+    (T with the tree's pattern), so each coordinate costs (its depth)² operations. With
+    hε = 0 it is Featherstone's LTDL, M = Lᵀ D L on the lower triangle (half the work;
+    U = Lᵀ is copied above the diagonal, g = 0).
+
+    Returns whether every pivot was positive (so for A + hεX with a positive definite
+    symmetric part); else stops at the first that is not, leaving a NaN in D⁻¹ (a solve with
+    these factors is not finite).
+    """
     n = A.shape[0]
-    for j in range(n):
-        acc = A[j, j]
-        for k in range(j):
-            acc -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(acc)
-        for i in range(j + 1, n):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
-    for i in range(n):  # L y = b
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * x[k]
-        x[i] = acc / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = y
-        acc = x[i]
-        for k in range(i + 1, n):
-            acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
+    symmetric = heps == 0.0
+    for i in range(n):
+        F[i, i] = A[i, i]
+        g[i] = 0.0  # w_i while row i is not eliminated, then g_i
+        j = parent[i]
+        while j >= 0:
+            F[i, j] = A[i, j]
+            if not symmetric:
+                F[j, i] = A[j, i]
+            j = parent[j]
+    for j in range(n - 1, -1, -1):
+        shift = heps + g[j]  # on row j left of the diagonal
+        pivot = F[j, j] + shift
+        if not pivot > 0.0:
+            F[j, j] = np.nan
+            return False
+        inverse = 1.0 / pivot
+        if symmetric:
+            i = parent[j]
+            while i >= 0:  # L_ji, and the lower triangle of the Schur complement
+                f = F[j, i] * inverse
+                m = i
+                while m >= 0:
+                    F[i, m] -= f * F[j, m]
+                    m = parent[m]
+                F[j, i] = F[i, j] = f
+                i = parent[i]
+        else:
+            i = parent[j]
+            while i >= 0:  # U's column j
+                F[i, j] = (F[i, j] + g[i]) * inverse
+                i = parent[i]
+            i = parent[j]
+            while i >= 0:  # the Schur complement, on the ancestors of j
+                f = F[i, j]
+                m = parent[j]
+                while m >= 0:
+                    F[i, m] -= f * F[j, m]
+                    m = parent[m]
+                g[i] -= f * shift
+                i = parent[i]
+            m = parent[j]
+            while m >= 0:  # L's row j
+                F[j, m] *= inverse
+                m = parent[m]
+        F[j, j] = inverse
+        g[j] = shift * inverse
+    return True
 
 
 @nb.njit(**_JIT)
-def _lu_factor(A, piv):
-    """A ← its LU factors with partial pivoting (as LAPACK's getrf); row swaps in ``piv``."""
-    n = A.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                A[k, j], A[p, j] = A[p, j], A[k, j]
-        for i in range(k + 1, n):
-            f = A[i, k] / A[k, k]
-            A[i, k] = f
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-
-
-@nb.njit(**_JIT)
-def _lu_solve(LU, piv, b, x):
-    """X = A⁻¹ b from the factors of :func:`_lu_factor`."""
-    n = LU.shape[0]
+def _tree_solve(F, parent, g, b, x):
+    """X = (A + hεX)⁻¹ b from the factors of :func:`_tree_factor`; O(Σ depth)."""
+    n = F.shape[0]
     for i in range(n):
         x[i] = b[i]
-    for k in range(n):
-        p = int(piv[k])
-        if p != k:
-            x[k], x[p] = x[p], x[k]
-    for i in range(n):
-        acc = x[i]
-        for k in range(i):
-            acc -= LU[i, k] * x[k]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for k in range(i + 1, n):
-            acc -= LU[i, k] * x[k]
-        x[i] = acc / LU[i, i]
+    for j in range(n - 1, -1, -1):  # U z = b
+        i = parent[j]
+        while i >= 0:
+            x[i] -= F[i, j] * x[j]
+            i = parent[i]
+    before = 0.0  # Σ_{m<j} x_m
+    for j in range(n):  # L x = D⁻¹ z
+        acc = x[j] * F[j, j] - g[j] * before
+        m = parent[j]
+        while m >= 0:
+            acc -= F[j, m] * x[m]
+            m = parent[m]
+        x[j] = acc
+        before += acc
 
 
 @nb.njit(**_JIT)
@@ -304,33 +335,60 @@ def _symmetric_eig_extremes(A, work):
 
 # ---------------------------------------------------------------------------- observer
 @nb.njit(**_JIT)
-def _eig_checks(M, C, om, os):
+def _may_exceed(P, scale, parent, sup, Z, g):
+    """Whether λmax(S) > ``sup`` may hold, S = scale (P + Pᵀ) zero off the tree's pattern.
+
+    No when Gershgorin's bound max_i (S_ii + Σ_{j≠i} |S_ij|) is at most ``sup``, nor when
+    sup·I − S is positive definite: its LᵀDL factors (:func:`_tree_factor`, into ``Z``) have
+    positive pivots (Sylvester's law of inertia). Exact to rounding.
+    """
+    n = P.shape[0]
+    for i in range(n):
+        g[i] = 0.0
+    for i in range(n):
+        j = parent[i]
+        while j >= 0:
+            a = abs(scale * (P[i, j] + P[j, i]))
+            g[i] += a
+            g[j] += a
+            j = parent[j]
+    bound = -np.inf
+    for i in range(n):
+        bound = max(bound, 2.0 * scale * P[i, i] + g[i])
+    if not bound > sup:
+        return False
+    for i in range(n):  # the lower triangle, all that LTDL reads
+        Z[i, i] = sup - 2.0 * scale * P[i, i]
+        j = parent[i]
+        while j >= 0:
+            Z[i, j] = -scale * (P[i, j] + P[j, i])
+            j = parent[j]
+    return not _tree_factor(Z, parent, 0.0, Z, g)
+
+
+@nb.njit(**_JIT)
+def _eig_checks(M, C, parent, ov, om, os):
     """Raise the sups of ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and λmax(M) with this sample's values.
 
-    The eigenvalues are computed only when an upper bound exceeds the sup: ‖A‖₂ ≤ ‖A‖_F,
-    and (Weyl) ‖A‖₂ ≤ ‖A_ref‖₂ + ‖A − A_ref‖_F, λmax(M) ≤ λmax(M_ref) + ‖M − M_ref‖_F with
-    the matrices of the last exact check, kept in ``om``. Both hold to rounding.
+    An eigenvalue problem (Jacobi rotations) is solved only when :func:`_may_exceed` says
+    the value may exceed its sup (docs/design.md §3.4): for λmax(M), and for λmax(±(C + Cᵀ));
+    ``os[OS_SOLVED]`` counts them.
     """
     n = M.shape[0]
-    A, Z, A_ref, M_ref = om[OM_A], om[OM_Z], om[OM_AREF], om[OM_MREF]
-    fro_a = fro_m = dist_a = dist_m = 0.0
-    for i in range(n):
-        for j in range(n):
-            A[i, j] = C[i, j] + C[j, i]
-            fro_a += A[i, j] * A[i, j]
-            fro_m += M[i, j] * M[i, j]
-            dist_a += (A[i, j] - A_ref[i, j]) ** 2
-            dist_m += (M[i, j] - M_ref[i, j]) ** 2
-    if min(math.sqrt(fro_a), os[OS_MDOT_REF] + math.sqrt(dist_a)) > os[OS_MDOT_SUP]:
-        mdot_norm, _ = _symmetric_eig_extremes(A, Z)
-        os[OS_MDOT_SUP] = max(os[OS_MDOT_SUP], mdot_norm)
-        os[OS_MDOT_REF] = mdot_norm
-        A_ref[:, :] = A
-    if min(math.sqrt(fro_m), os[OS_MMAX_REF] + math.sqrt(dist_m)) > os[OS_MMAX_SUP]:
+    A, Z, g = om[OM_A], om[OM_Z], ov[O_R]
+    if _may_exceed(M, 0.5, parent, os[OS_MMAX_SUP], Z, g):
         _, m_max = _symmetric_eig_extremes(M, Z)
         os[OS_MMAX_SUP] = max(os[OS_MMAX_SUP], m_max)
-        os[OS_MMAX_REF] = m_max
-        M_ref[:, :] = M
+        os[OS_SOLVED] += 1.0
+    sup = os[OS_MDOT_SUP]
+    if (_may_exceed(C, 1.0, parent, sup, Z, g)
+            or _may_exceed(C, -1.0, parent, sup, Z, g)):
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = C[i, j] + C[j, i]
+        mdot_norm, _ = _symmetric_eig_extremes(A, Z)
+        os[OS_MDOT_SUP] = max(sup, mdot_norm)
+        os[OS_SOLVED] += 1.0
 
 
 @nb.njit(**_JIT)
@@ -338,36 +396,34 @@ def _ndo_estimate(v, M, C, G, tau_prev, has_tau, ov, om, os):
     """This sample's NDO estimate, not yet committed (docs/design.md §3.3, momentum form).
 
     p_k = M_k q̇_k; y = (p_k − p_{k−1})/h − τ_{k−1} − β_{k−1}; with r = y − d̂,
-    d̂_k = d̂ + K_{k−1} r = d̂ + r − M_{k−1} (M_{k−1} + hεX)⁻¹ r into ``ov[O_DNEW]``, and
-    β_k = C_kᵀ q̇_k − G_k into ``ov[O_BNEW]``; only scratch rows are written. Returns whether
-    they are finite.
+    d̂_k = d̂ + K_{k−1} r = d̂ + r − M_{k−1} x = d̂ + hεX x with x = (M_{k−1} + hεX)⁻¹ r (from
+    the kept factors, docs/design.md §8.6), into ``ov[O_DNEW]``, and β_k = C_kᵀ q̇_k − G_k
+    into ``ov[O_BNEW]``; only scratch rows are written. Returns whether they are finite.
     """
     n = v.shape[0]
     dt = os[OS_DT]
+    parent = ov[O_PARENT].view(np.int64)
     d_hat, p, r, x, d_new = ov[O_DHAT], ov[O_P], ov[O_R], ov[O_X], ov[O_DNEW]
-    _matvec(M, v, p)
+    _tree_matvec(M, parent, v, p, False)
     if os[OS_HAS_PREV] != 0.0 and has_tau:
         p_prev, beta_prev = ov[O_PPREV], ov[O_BPREV]
         for i in range(n):
             y = (p[i] - p_prev[i]) / dt - tau_prev[i] - beta_prev[i]
             r[i] = y - d_hat[i]
-        _lu_solve(om[OM_LU], ov[O_PIV], r, x)
-        M_prev = om[OM_MPREV]
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += M_prev[i, j] * x[j]
-            d_new[i] = d_hat[i] + (r[i] - acc)
+        _tree_solve(om[OM_FACTOR], parent, ov[O_G], r, x)
+        heps = os[OS_HEPS]
+        acc = 0.0
+        for i in range(n):  # hε (X x)_i = hε Σ_{m≤i} x_m
+            acc += x[i]
+            d_new[i] = d_hat[i] + heps * acc
     else:
         for i in range(n):
             d_new[i] = d_hat[i]
     beta = ov[O_BNEW]
+    _tree_matvec(C, parent, v, beta, True)
     ok = True
     for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += C[j, i] * v[j]
-        beta[i] = acc - G[i]
+        beta[i] -= G[i]
         ok = ok and math.isfinite(beta[i]) and math.isfinite(d_new[i]) and math.isfinite(p[i])
     return ok
 
@@ -376,23 +432,20 @@ def _ndo_estimate(v, M, C, G, tau_prev, has_tau, ov, om, os):
 def _ndo_commit(M, C, ov, om, os):
     """Commit :func:`_ndo_estimate`'s d̂_k, and keep this sample for the next.
 
-    p_k, β_k, M_k and the LU factors of M_k + hεX are kept; ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and λmax(M)
-    are checked every ``os[OS_EVERY]`` samples.
+    p_k, β_k and the factors of M_k + hεX are kept; ‖Ṁ‖₂ = ‖C + Cᵀ‖₂ and λmax(M) are
+    checked every ``os[OS_EVERY]`` samples.
     """
     n = M.shape[0]
-    LU, M_prev, hepsX = om[OM_LU], om[OM_MPREV], om[OM_HEPSX]
+    parent = ov[O_PARENT].view(np.int64)
     for i in range(n):
         ov[O_DHAT, i] = ov[O_DNEW, i]
         ov[O_PPREV, i] = ov[O_P, i]
         ov[O_BPREV, i] = ov[O_BNEW, i]
-        for j in range(n):
-            M_prev[i, j] = M[i, j]
-            LU[i, j] = M[i, j] + hepsX[i, j]
-    _lu_factor(LU, ov[O_PIV])
+    _tree_factor(M, parent, os[OS_HEPS], om[OM_FACTOR], ov[O_G])
     every = int(os[OS_EVERY])
     count = int(os[OS_COUNT])
     if every > 0 and count % every == 0:
-        _eig_checks(M, C, om, os)
+        _eig_checks(M, C, parent, ov, om, os)
     os[OS_COUNT] = count + 1
     os[OS_HAS_PREV] = 1.0
 
@@ -421,7 +474,7 @@ def _start_step(q, v, q_d, v_d, a_d, M_pin, w, wm, cs):
         if vector_space:
             w[Z1, i] = q[i] - q_d[i]
         w[DZ1, i] = v[i] - v_d[i]
-    _symmetrise_upper(M_pin, wm[M_SYM])
+    _symmetrise_upper(M_pin, w[PARENT].view(np.int64), wm[M_SYM])
     return True
 
 
@@ -444,6 +497,7 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     """
     n = w.shape[1]
     M = wm[M_SYM]
+    parent = w[PARENT].view(np.int64)
     sat, observe = cs[CS_SAT] != 0.0, cs[CS_OBSERVE] != 0.0
     z1, dz1, u, s = w[Z1], w[DZ1], w[U], w[S_NEW]
     for i in range(n):
@@ -457,8 +511,8 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
         u[i] = (-k1 * (z2 - c1 * z1[i]) + a_d[i] - c1 * dz1[i] - gamma * s[i]
                 - w[DELTA, i] * gamma * sigma)
     nle, mu, tau = w[NLE], w[TMP], w[TAU_NEW]
-    _matvec(C, v, nle)
-    _matvec(M, u, mu)
+    _tree_matvec(C, parent, v, nle, False)
+    _tree_matvec(M, parent, u, mu, False)
     ok = True
     if observe:  # τ_{k−1}: the applied one when the caller gave it, else w[TAU]
         applied = cs[CS_APPLIED] != 0.0
@@ -468,8 +522,9 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
         tau[i] = (nle[i] + G[i]) - w[D_HAT, i] + mu[i]
         if observe:
             tau[i] = tau[i] - ov[O_DNEW, i]
-    x = w[TMP]
-    _cholesky_solve(M, wm[CHOL], s, x)
+    x = w[TMP]  # M⁻¹ s from M = LᵀDL (docs/design.md §8.6); not finite unless M is SPD
+    _tree_factor(M, parent, 0.0, wm[M_FACTOR], w[M_G])
+    _tree_solve(wm[M_FACTOR], parent, w[M_G], s, x)
     dt = cs[CS_DT]
     D_new = w[D_NEW]
     for i in range(n):
@@ -495,14 +550,15 @@ def _smc_law(v, a_d, C, G, w, wm, cs):
     """
     n = w.shape[1]
     M = wm[M_SYM]
+    parent = w[PARENT].view(np.int64)
     z1, dz1, s, u = w[Z1], w[DZ1], w[S_NEW], w[U]
     for i in range(n):
         lam = w[C1, i] + w[K1, i]
         s[i] = dz1[i] + lam * z1[i]
         u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * np.sign(s[i])
     nle, mu, tau = w[NLE], w[TMP], w[TAU_NEW]
-    _matvec(C, v, nle)
-    _matvec(M, u, mu)
+    _tree_matvec(C, parent, v, nle, False)
+    _tree_matvec(M, parent, u, mu, False)
     for i in range(n):
         tau[i] = mu[i] + (nle[i] + G[i])
     if not _all_finite(tau):

@@ -13,6 +13,12 @@ no copy of the layout.
 To add a gain: give it a row below (before ``D_HAT``; ``W_ROWS`` follows), add its name to
 :data:`GAIN_ROWS`, and read ``w[ITS_ROW, i]`` in the law's kernel. :class:`absmc.Gains`
 must carry a field of that name.
+
+The kinematic tree (docs/design.md §8.6) is a row of each state, ``w[PARENT]`` and
+``ov[O_PARENT]``: the parent of each velocity coordinate, −1 for a root, as int64 values in
+the row's bytes (the kernels and :attr:`ControllerState.parents` read it through
+``.view(np.int64)``; an integer index costs the kernels' inner loops less than a float's
+conversion).
 """
 
 from __future__ import annotations
@@ -27,11 +33,13 @@ from absmc.errors import ShapeError
 # variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
 # C q̇, and this step's s, τ and D̂ before they are committed: a step whose result is not
 # finite leaves the state as it was), the torque applied over the last period when the
-# caller gives it (else the observer takes the τ this controller commanded), and D̂ before
-# this step (the safety layer keeps it on the joints whose τ it limited: no wind-up).
+# caller gives it (else the observer takes the τ this controller commanded), D̂ before
+# this step (the safety layer keeps it on the joints whose τ it limited: no wind-up), the
+# kinematic tree (int64 parents, fixed at construction) and the row g of M's factors
+# (scratch; zero, as M has no hεX term).
 (C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW,
- TAU_APPLIED, D_OLD) = range(19)
-W_ROWS = D_OLD + 1
+ TAU_APPLIED, D_OLD, PARENT, M_G) = range(21)
+W_ROWS = M_G + 1
 #: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
 GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
 
@@ -42,26 +50,26 @@ GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rh
 CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE, CS_APPLIED = range(7)
 CS_SIZE = CS_APPLIED + 1
 
-# Controller matrices ``wm`` (WM_MATS, nv, nv): symmetrised M, scratch for its Cholesky
-# factor.
-M_SYM, CHOL = range(2)
-WM_MATS = CHOL + 1
+# Controller matrices ``wm`` (WM_MATS, nv, nv): symmetrised M (on the tree's pattern; zero
+# elsewhere, as Pinocchio's), scratch for its factors (docs/design.md §8.6).
+M_SYM, M_FACTOR = range(2)
+WM_MATS = M_FACTOR + 1
 
-# NDO rows ``ov`` (O_ROWS, nv): d̂, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, the LU's
-# row swaps, then scratch (p_k, two temporaries, and this sample's d̂ and β before they are
-# committed).
-O_DHAT, O_PPREV, O_BPREV, O_PIV, O_P, O_R, O_X, O_DNEW, O_BNEW = range(9)
+# NDO rows ``ov`` (O_ROWS, nv): d̂, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, the
+# kinematic tree (int64 parents: the controller's once attached, else a chain), the row g of
+# the factors of M_{k−1} + hεX, then scratch (p_k, two temporaries, and this sample's d̂ and
+# β before they are committed).
+O_DHAT, O_PPREV, O_BPREV, O_PARENT, O_G, O_P, O_R, O_X, O_DNEW, O_BNEW = range(10)
 O_ROWS = O_BNEW + 1
-# NDO matrices ``om`` (OM_MATS, nv, nv): hεX, M_{k−1}, the LU factors of M_{k−1} + hεX, two
-# scratch, then C + Cᵀ and M at the last exact eigenvalue check.
-OM_HEPSX, OM_MPREV, OM_LU, OM_A, OM_Z, OM_AREF, OM_MREF = range(7)
-OM_MATS = OM_MREF + 1
+# NDO matrices ``om`` (OM_MATS, nv, nv): the factors of M_{k−1} + hεX (docs/design.md §8.6),
+# then scratch of the eigenvalue checks (C + Cᵀ, and the work of a test or of Jacobi).
+OM_FACTOR, OM_A, OM_Z = range(3)
+OM_MATS = OM_Z + 1
 # NDO scalars ``os``: h [s]; samples taken; whether a previous sample exists; sup ‖Ṁ‖₂ and
-# sup λmax(M) so far; the check period in samples; ‖C + Cᵀ‖₂ and λmax(M) at the last exact
-# check (+inf before the first).
-OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_MDOT_REF, OS_MMAX_REF = (
-    range(8))
-OS_SIZE = OS_MMAX_REF + 1
+# sup λmax(M) so far; the check period in samples; hε [kg·m²]; the eigenvalue problems
+# solved (the checks at which a sup rose, docs/design.md §3.4).
+OS_DT, OS_COUNT, OS_HAS_PREV, OS_MDOT_SUP, OS_MMAX_SUP, OS_EVERY, OS_HEPS, OS_SOLVED = range(8)
+OS_SIZE = OS_SOLVED + 1
 
 
 # Safety rows ``sv`` (SV_ROWS, nv) (docs/design.md §8.5): effort limits [N·m] (inf: none),
@@ -88,8 +96,69 @@ def lower_triangular_ones(n: int) -> np.ndarray:
     return np.tril(np.ones((n, n)))
 
 
+def tree_parents(model) -> np.ndarray:
+    """The parent of each velocity coordinate in a Pinocchio model's tree (docs/design.md §8.6).
+
+    Coordinate i's parent is the coordinate before it in its own joint (a joint with nv > 1
+    is a chain), or else the last coordinate of its parent joint; −1 for a coordinate of a
+    joint on the universe (Pinocchio's ``parents_fromRow``). M_ij and C_ij vanish unless one
+    of i, j is an ancestor of the other. A URDF's model numbers its coordinates depth first;
+    a model that does not (joints added out of that order) gets the chain of
+    :func:`chain_parents`, which fits any M.
+
+    Args:
+        model: A ``pinocchio.Model`` (its ``njoints``, ``parents``, ``idx_vs`` and ``nvs``).
+
+    Returns:
+        (nv,) int64 parents.
+    """
+    parents = np.full(model.nv, -1, dtype=np.int64)
+    for joint in range(1, model.njoints):
+        first, count, parent = model.idx_vs[joint], model.nvs[joint], model.parents[joint]
+        if parent > 0:
+            parents[first] = model.idx_vs[parent] + model.nvs[parent] - 1
+        parents[first + 1:first + count] = np.arange(first, first + count - 1)
+    return parents if is_depth_first(parents) else chain_parents(model.nv)
+
+
+def is_depth_first(parents) -> bool:
+    """Whether ``parents`` numbers a tree in depth-first preorder (docs/design.md §8.6).
+
+    Each coordinate is a root, or the child of the coordinate before it or of one of that
+    one's ancestors; then every subtree is a run of consecutive coordinates, which the
+    factors of M + hεX need to have no fill-in.
+    """
+    for k in range(1, len(parents)):
+        if parents[k] < 0:
+            continue
+        j = k - 1
+        while j > parents[k]:
+            j = parents[j]
+        if j != parents[k]:
+            return False
+    return True
+
+
+def chain_parents(n: int) -> np.ndarray:
+    """Parents of a chain of n coordinates, each the child of the one before (dense M)."""
+    return np.arange(n, dtype=np.int64) - 1
+
+
+def _store_tree(row: np.ndarray, parents) -> None:
+    """Write ``parents`` into a float64 row as the int64 values the kernels read."""
+    parents = np.asarray(parents)
+    n = row.shape[0]
+    if (parents.shape != (n,) or np.any(parents >= np.arange(n)) or np.any(parents < -1)
+            or not is_depth_first(parents)):
+        raise ValueError(f"a kinematic tree of {n} coordinates needs {n} parents, each −1 or "
+                         "an earlier coordinate, in depth-first order")
+    row.view(np.int64)[:] = parents
+
+
 class ObserverState:
     """The NDO's compiled state for ``nv`` joints: buffers ``ov``, ``om``, ``os``.
+
+    Its tree is a chain (M dense) until :meth:`use_tree` gives the controller's.
 
     Args:
         nv: Number of joints.
@@ -103,8 +172,7 @@ class ObserverState:
         self.ov = np.zeros((O_ROWS, nv))
         self.om = np.zeros((OM_MATS, nv, nv))
         self.os = np.zeros(OS_SIZE)
-        self._hepsX = dt * eps * lower_triangular_ones(nv)
-        self._dt, self._every = dt, check_every
+        self._dt, self._heps, self._every = dt, dt * eps, check_every
         self.reset()
 
     @classmethod
@@ -117,14 +185,22 @@ class ObserverState:
         return state
 
     def reset(self) -> None:
-        """Forget the past in place: d̂ = 0, no previous sample, no sup seen yet."""
+        """Forget the past in place: d̂ = 0, no previous sample, no sup seen yet, a chain."""
         self.ov[:] = 0.0
+        _store_tree(self.ov[O_PARENT], chain_parents(self.nv))
         self.om[:] = 0.0
-        self.om[OM_HEPSX] = self._hepsX
         self.os[:] = 0.0
         self.os[OS_DT] = self._dt
+        self.os[OS_HEPS] = self._heps
         self.os[OS_EVERY] = self._every
-        self.os[OS_MDOT_REF] = self.os[OS_MMAX_REF] = np.inf  # no exact check yet
+
+    def use_tree(self, parents) -> None:
+        """Take M and C with the sparsity of this kinematic tree (:func:`tree_parents`).
+
+        Until the next :meth:`reset`; only for the matrices of a robot of that tree (a
+        standalone observer keeps the chain, which fits any M).
+        """
+        _store_tree(self.ov[O_PARENT], parents)
 
     @property
     def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -145,6 +221,11 @@ class ObserverState:
     def m_max_sup(self) -> float:
         """The largest λmax(M) in [kg·m²] over the checked samples since reset."""
         return float(self.os[OS_MMAX_SUP])
+
+    @property
+    def eigenproblems_solved(self) -> int:
+        """How many checks since reset solved an eigenvalue problem (a sup rose)."""
+        return int(self.os[OS_SOLVED])
 
 
 class SafetyState:
@@ -198,14 +279,18 @@ class ControllerState:
         vector_space: Whether z1 = q − q_d (every joint a vector space).
         sat: sat(s/ρ) switching (``True``) or sgn(s).
         observer: The NDO's state when the NDO runs inside the step, else ``None``.
+        parents: The kinematic tree (:func:`tree_parents`) whose sparsity M and C have; a
+            chain (dense) when ``None``.
     """
 
     def __init__(self, gains: Mapping[str, np.ndarray], dt: float, nq: int, nv: int,
-                 vector_space: bool, *, sat: bool = False, observer: ObserverState | None = None):
+                 vector_space: bool, *, sat: bool = False, observer: ObserverState | None = None,
+                 parents=None):
         self.nq, self.nv = nq, nv
         self.w = np.zeros((W_ROWS, nv))
         for name, row in GAIN_ROWS.items():
             self.w[row] = gains[name]
+        _store_tree(self.w[PARENT], chain_parents(nv) if parents is None else parents)
         self.wm = np.zeros((WM_MATS, nv, nv))
         self.cs = np.zeros(CS_SIZE)
         self.cs[CS_DT] = dt
@@ -216,9 +301,14 @@ class ControllerState:
         self.attach(observer)
 
     def attach(self, observer: ObserverState | None) -> None:
-        """Run the step with this NDO state inside it, or (``None``) without an observer."""
+        """Run the step with this NDO state inside it, or (``None``) without an observer.
+
+        The NDO state takes this state's kinematic tree (:meth:`ObserverState.use_tree`).
+        """
         self.observer = ObserverState.unused(self.nv) if observer is None else observer
         self.cs[CS_OBSERVE] = observer is not None
+        if observer is not None:
+            observer.use_tree(self.parents)
 
     def reset(self) -> None:
         """Start a run: D̂ = 0, τ = 0, s = 0, no τ_{k−1}, no fault (the observer resets itself)."""
@@ -277,6 +367,11 @@ class ControllerState:
     def M(self) -> np.ndarray:
         """The symmetrised M (nv, nv) of the last step (a view)."""
         return self.wm[M_SYM]
+
+    @property
+    def parents(self) -> np.ndarray:
+        """The kinematic tree (nv,): each coordinate's parent, −1 for a root (an int64 view)."""
+        return self.w[PARENT].view(np.int64)
 
     def check_sizes(self) -> None:
         """Raise ValueError unless every buffer has the size the layout gives it.

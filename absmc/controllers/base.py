@@ -25,6 +25,7 @@ from absmc.compiled.layout import (
     SV_N_RATE,
     SV_N_SAT,
     ControllerState,
+    tree_parents,
 )
 from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
 from absmc.errors import (
@@ -241,7 +242,8 @@ class CompiledController(Controller):
             observer.reset(robot.nv)
         #: The compiled state (docs/design.md §8.2): named views of the step's buffers.
         self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
-                                     robot.is_vector_space, sat=sat)
+                                     robot.is_vector_space, sat=sat,
+                                     parents=tree_parents(robot.model))
         #: The safety layer between the law and the actuators (docs/design.md §8.5), or None.
         self.safety = safety
         if safety is not None:

@@ -73,7 +73,9 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
     """The paper's NDO for n joints in the contracting discrete form of docs/design.md §3.3.
 
     Its update runs compiled (:func:`absmc.compiled.kernels.ndo_update`), inside the
-    controller's step when the controller runs compiled.
+    controller's step when the controller runs compiled; there it takes M and C with the
+    sparsity of the robot's kinematic tree (docs/design.md §8.6). Standalone, M and C may
+    be any (dense) matrices.
 
     Args:
         eps: Observer gain ε > 0 in [kg·m²/s].
