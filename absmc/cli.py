@@ -230,6 +230,10 @@ def _scheduler(text: str) -> str:
 
 
 def _cmd_paper(args) -> int:
+    from absmc.compiled import bridge, kernels
+
+    if bridge.enabled():  # smc's kernel is compiled here, absmc's alongside (cold cache)
+        kernels.compile_in_background(kernels.absmc_step)
     from absmc.output import run_folder
     from absmc.paper import (
         GMO_CONTROLLER,

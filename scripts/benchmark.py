@@ -8,6 +8,7 @@ For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
     absmc._native when it is built, and ndo_absmc on Pinocchio's bindings (ABSMC_NATIVE=0);
 (c) one closed-loop simulation period (controller plus the plant's RK4 substeps);
 (d) a 10 s run at 1 kHz end to end, as a real-time factor;
+(b') (b)/(a) for nv = 2, 6, 7, 14 and 32 (scripts/bench_joints.py, held and moving);
 (e) one trial of ``absmc montecarlo ur5`` against its compiled stepping, and a sweep of
     ``--sweep-trials`` trials on the two local workers against trials × stepping ÷ workers;
 
@@ -42,6 +43,9 @@ from absmc.compiled import bridge, kernels
 from absmc.paper import PaperScenario
 from absmc.plants import PinocchioPlant
 from absmc.track import TrackScenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_joints  # noqa: E402 (the script next to this one)
 
 ROBOTS = ("paper", "ur5", "xarm7")
 REPO = Path(__file__).resolve().parent.parent
@@ -430,6 +434,8 @@ def main(argv=None) -> None:
         print(json.dumps(results[-1], indent=1), flush=True)
     mj = mujoco_ur5(args.rounds)
     print(f"mujoco: {json.dumps(mj)}", flush=True)
+    print("the ndo_absmc step by number of joints (scripts/bench_joints.py):", flush=True)
+    joints = bench_joints.main(["--rounds", str(args.rounds)])
     mc = montecarlo_trial(args.rounds)
     if args.sweep_trials:
         mc["sweep"] = montecarlo_sweep(args.sweep_trials, mc["stepping_s"])
@@ -438,7 +444,7 @@ def main(argv=None) -> None:
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
            "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
-           "mujoco_ur5": mj, "montecarlo_ur5": mc}
+           "mujoco_ur5": mj, "montecarlo_ur5": mc, "joints": joints}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))

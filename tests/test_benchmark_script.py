@@ -32,6 +32,8 @@ def test_benchmark_writes_every_number(tmp_path, capsys):
         assert math.isfinite(r["kernel_work_over_a"])  # a difference: one round may be noisy
     assert set(doc["startup"]) == {"import_absmc_s", "first_step_warm_cache_s",
                                    "first_step_cold_cache_s"}
+    assert [r["nv"] for r in doc["joints"]] == [2, 6, 7, 14, 32]
+    assert all(r["path"] == "native" and r["b_over_a_moving"] > 0 for r in doc["joints"])
     mc = doc["montecarlo_ur5"]
     for key in ("trial_s", "stepping_s", "trial_over_stepping"):
         assert math.isfinite(mc[key]) and mc[key] > 0, key

@@ -22,7 +22,10 @@ numba's user cache when that folder is read-only).
 
 from __future__ import annotations
 
+import atexit
 import math
+import subprocess
+import sys
 
 import numba as nb
 import numpy as np
@@ -790,14 +793,43 @@ def _smc_step_c(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
 
 _C_ENTRIES = {"absmc_step": _absmc_step_c, "smc_step": _smc_step_c}
 _compiled_entries: dict = {}
+#: Child processes compiling a raw-buffer twin into numba's cache, by kernel name.
+_compiling: dict[str, subprocess.Popen] = {}
 
 
 def native_law(kernel) -> int:
-    """The C address of ``kernel``'s raw-buffer twin (:data:`_NATIVE_SIG`), compiled once."""
+    """The C address of ``kernel``'s raw-buffer twin (:data:`_NATIVE_SIG`), compiled once.
+
+    When :func:`compile_in_background` started a child for it, the child is waited for
+    first and its result loaded from numba's cache.
+    """
     name = kernel.__name__
     if name not in _compiled_entries:
+        child = _compiling.pop(name, None)
+        if child is not None:
+            child.wait()
         _compiled_entries[name] = nb.cfunc(_NATIVE_SIG, cache=True)(_C_ENTRIES[name])
     return _compiled_entries[name].address
+
+
+def compile_in_background(kernel) -> None:
+    """Start compiling ``kernel``'s raw-buffer twin in a child process, into numba's cache.
+
+    For a command that will need two kernels: on a cold cache (the first run after install,
+    about 10 s of compiling) they are compiled on two cores at once, this process compiling
+    the one it needs first; on a warm cache the child only loads it (about 1 s, on the
+    other core). The child is killed if this process exits before :func:`native_law` waited
+    for it; if it fails, :func:`native_law` compiles here. Nothing is started when this
+    process has the kernel already.
+    """
+    name = kernel.__name__
+    if name in _compiled_entries or name in _compiling:
+        return
+    code = f"from absmc.compiled import kernels; kernels.native_law(kernels.{name})"
+    child = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    atexit.register(child.kill)  # no-op once it has exited
+    _compiling[name] = child
 
 
 # ---------------------------------------------------------------------------- simulator

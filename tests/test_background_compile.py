@@ -1,0 +1,36 @@
+"""absmc paper compiles its second kernel in a child process; the parent waits and loads it."""
+
+import subprocess
+import sys
+
+SCRIPT = """
+import sys
+from absmc.compiled import kernels
+if sys.argv[1] == "fail":
+    sys.executable = "/bin/false"  # the child dies at once: the parent must compile itself
+kernels.compile_in_background(kernels.absmc_step)
+child = kernels._compiling["absmc_step"]
+kernels.compile_in_background(kernels.absmc_step)  # a second call starts no second child
+assert kernels._compiling["absmc_step"] is child
+address = kernels.native_law(kernels.absmc_step)
+assert address != 0 and child.returncode == (1 if sys.argv[1] == "fail" else 0), child.returncode
+assert "absmc_step" not in kernels._compiling
+kernels.compile_in_background(kernels.absmc_step)  # compiled here: nothing to start
+assert "absmc_step" not in kernels._compiling
+print("ok")
+"""
+
+
+def _run(mode):
+    return subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_native_law_waits_for_the_child_and_loads_its_kernel():
+    res = _run("ok")
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+
+
+def test_a_child_that_fails_leaves_the_compile_to_the_parent():
+    res = _run("fail")
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
