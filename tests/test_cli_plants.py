@@ -20,11 +20,15 @@ def _error_line(capsys) -> str:
     return err[-1]
 
 
-def test_track_ur5_on_mujoco_matches_pinocchio(tmp_path, capsys):
+def test_track_ur5_on_mujoco_matches_pinocchio(tmp_path, track_ur5):
+    # the Pinocchio side: `absmc track ur5 --duration 0.3`, run once for the files that
+    # check it (conftest.py)
+    assert track_ur5.code == 0
     runs = {}
-    for name, extra in (("mujoco", ["--plant", "mujoco"]), ("pinocchio", [])):
-        out = tmp_path / name
-        assert main(["track", "ur5", "--duration", "0.3", "--out", str(out), *extra]) == 0
+    for name, out in (("mujoco", tmp_path / "mujoco"), ("pinocchio", track_ur5.folder)):
+        if name == "mujoco":
+            assert main(["track", "ur5", "--duration", "0.3", "--out", str(out),
+                         "--plant", "mujoco"]) == 0
         runs[name] = (json.loads((out / "metrics.json").read_text()),
                       dict(np.load(out / "run.npz")))
     assert runs["mujoco"][0]["plant"] == "mujoco (same URDF)"

@@ -63,9 +63,9 @@ def test_the_flags_build_the_layer(argv, expected):
     assert layer == expected
 
 
-def test_track_defaults_count_rate_limits_in_metrics_and_last_lines(tmp_path, capsys):
-    out = tmp_path / "ur5"
-    code, lines = _run(capsys, ["track", "ur5", "--duration", "0.3", "--out", str(out)])
+def test_track_defaults_count_rate_limits_in_metrics_and_last_lines(track_ur5):
+    # `absmc track ur5 --duration 0.3`, run once for the files that check it (conftest.py)
+    out, code, lines = track_ur5.folder, track_ur5.code, track_ur5.lines
     assert code == 0
     doc = _doc(out)
     assert doc["scenario"]["safety"]["torque_rate_limit"] == 1000.0

@@ -5,18 +5,13 @@ import json
 import numpy as np
 import pytest
 
-import absmc
 from absmc.cli import main
 from absmc.trajectories import QuinticMove, save_trajectory
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return absmc.load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 def _move_file(tmp_path, ur5, speed):
@@ -31,7 +26,7 @@ def _move_file(tmp_path, ur5, speed):
                            np.linspace(0.0, duration, 51))
 
 
-def test_to_runs_a_move_from_home_and_tracks(tmp_path):
+def test_to_runs_a_move_from_home_and_tracks(tmp_path, ur5):
     out = tmp_path / "to"
     assert main(["track", "ur5", "--to", "0.1,-0.1,0.1,0,0,0", "--controller", "ndo_absmc",
                  "--out", str(out)]) == 0
@@ -40,7 +35,7 @@ def test_to_runs_a_move_from_home_and_tracks(tmp_path):
     assert doc["scenario"]["duration_s"] < 3.0  # the move's duration + 1 s
     run = np.load(out / "run.npz")
     assert np.abs(run["ndo_absmc/z1"][-100:]).max() < 1e-3
-    assert np.abs(run["ndo_absmc/q_ref"][0] - absmc.load_robot("ur5").q_home).max() < 1e-12
+    assert np.abs(run["ndo_absmc/q_ref"][0] - ur5.q_home).max() < 1e-12
 
 
 def test_to_with_the_wrong_count_exits_2(tmp_path, capsys):

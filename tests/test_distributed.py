@@ -33,7 +33,8 @@ START_TIMEOUT_S = 60.0
 #: How long a trial must have run on a worker before the test kills that worker [s].
 IN_FLIGHT_S = 0.3
 
-pytestmark = pytest.mark.slow
+#: One Dask cluster at a time, on one worker with ``local_csv`` (conftest.py).
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("dask")]
 
 
 def _env(tmp: Path) -> dict[str, str]:

@@ -11,6 +11,8 @@ from absmc import figures
 from absmc.simulate import SimulationResult
 
 PIL_Image = pytest.importorskip("PIL.Image")
+#: One worker draws this file's figures: the six-joint set is drawn once for two tests.
+pytestmark = pytest.mark.xdist_group("figures")
 
 DPI = 110  # figures.save_figure's dpi
 PANEL_WIDTH = 5  # inches per joint column
@@ -45,6 +47,19 @@ def draw_all(results, out):
     }
 
 
+@pytest.fixture(scope="module")
+def drawn(tmp_path_factory):
+    """``drawn(nv)``: :func:`draw_all` of ``fake_results(nv)``, drawn once per nv."""
+    figures_of = {}
+
+    def drawn(nv):
+        if nv not in figures_of:
+            figures_of[nv] = draw_all(fake_results(nv), tmp_path_factory.mktemp(f"nv{nv}"))
+        return figures_of[nv]
+
+    return drawn
+
+
 def png_size(path) -> tuple[int, int]:
     with PIL_Image.open(path) as im:
         assert im.format == "PNG"
@@ -57,8 +72,8 @@ BLOCK_HEIGHT = {"tracking": 6.5, "errors": 3.5, "torques": 2.4 * len(CONTROLLERS
 
 
 @pytest.mark.parametrize("nv", [1, 2, 3])
-def test_up_to_three_joints_keep_one_column_per_joint(tmp_path, nv):
-    for kind, path in draw_all(fake_results(nv), tmp_path).items():
+def test_up_to_three_joints_keep_one_column_per_joint(drawn, nv):
+    for kind, path in drawn(nv).items():
         assert path.is_file()
         width, height = png_size(path)
         assert width == pytest.approx(PANEL_WIDTH * nv * DPI, abs=1), kind
@@ -66,9 +81,9 @@ def test_up_to_three_joints_keep_one_column_per_joint(tmp_path, nv):
 
 
 @pytest.mark.parametrize("nv", [4, 6, 7])
-def test_more_joints_wrap_onto_a_grid_of_three_columns(tmp_path, nv):
+def test_more_joints_wrap_onto_a_grid_of_three_columns(drawn, nv):
     rows = math.ceil(nv / figures.GRID_COLUMNS)
-    for kind, path in draw_all(fake_results(nv), tmp_path).items():
+    for kind, path in drawn(nv).items():
         assert path.is_file()
         width, height = png_size(path)
         assert width == pytest.approx(PANEL_WIDTH * figures.GRID_COLUMNS * DPI, abs=1), kind
@@ -76,9 +91,9 @@ def test_more_joints_wrap_onto_a_grid_of_three_columns(tmp_path, nv):
         assert width / height <= 3, kind
 
 
-def test_six_joint_errors_and_torques_are_not_one_long_row(tmp_path):
+def test_six_joint_errors_and_torques_are_not_one_long_row(drawn):
     # The issue: 3300 x 385 px for six joints.
-    for path in list(draw_all(fake_results(6), tmp_path).values()):
+    for path in list(drawn(6).values()):
         width, height = png_size(path)
         assert width <= 3 * PANEL_WIDTH * DPI + 1
         assert width / height <= 3

@@ -34,9 +34,9 @@ def _controllers(robot):
 
 
 @pytest.fixture(params=["1", "0"], ids=["native", "bindings"])
-def ur5(request, monkeypatch):
+def ur5(request, monkeypatch, robot_copy):
     monkeypatch.setenv("ABSMC_NATIVE", request.param)
-    return absmc.load_robot("ur5")
+    return robot_copy("ur5")  # a copy: its compiled model is decided under this ABSMC_NATIVE
 
 
 @pytest.mark.parametrize("which", ["smc", "absmc", "ndo_absmc", "python path",

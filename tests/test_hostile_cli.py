@@ -217,6 +217,7 @@ def _stop(procs):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")  # one Dask cluster at a time (conftest.py)
 def test_a_relative_urdf_reaches_workers_that_run_elsewhere(tmp_path, monkeypatch, capsys):
     address, procs = _scheduler(tmp_path)
     try:
@@ -231,6 +232,7 @@ def test_a_relative_urdf_reaches_workers_that_run_elsewhere(tmp_path, monkeypatc
 
 # ----------------------------------------------------------------------------- lost cluster
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")
 @pytest.mark.parametrize("lost,needle", [("worker", "has had no worker for 2 s"),
                                          ("scheduler", "lost the Dask scheduler")])
 def test_a_sweep_that_loses_its_cluster_is_one_line_in_bounded_time(tmp_path, monkeypatch,
@@ -298,6 +300,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")
 def test_a_lost_local_worker_is_restarted_and_the_sweep_completes():
     me = os.getpid()
     killed = []
@@ -350,6 +353,7 @@ def _ended(proc, signum, children):
 
 @needs_proc
 @pytest.mark.slow
+@pytest.mark.xdist_group("viewer")  # one live viewer at a time: it takes port 7000 or next
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT],
                          ids=lambda n: n.name)
 def test_a_signal_stops_the_live_viewer_and_its_server(tmp_path, signum):
@@ -371,6 +375,7 @@ def test_a_signal_stops_the_live_viewer_and_its_server(tmp_path, signum):
 
 @needs_proc
 @pytest.mark.slow
+@pytest.mark.xdist_group("viewer")
 def test_the_viewer_server_stops_by_itself_when_absmc_is_killed(tmp_path):
     proc = _absmc("track", "paper", "--duration", "0.2", "--viz", "--out", "out", cwd=tmp_path)
     try:
@@ -390,6 +395,7 @@ def test_the_viewer_server_stops_by_itself_when_absmc_is_killed(tmp_path):
 
 @needs_proc
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=lambda n: n.name)
 def test_a_signal_mid_sweep_stops_the_local_cluster(tmp_path, signum):
     proc = _absmc("montecarlo", "paper", "-n", "40", "--duration", "1", "--workers", "1",

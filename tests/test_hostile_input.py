@@ -248,13 +248,14 @@ def test_paper_arm_with_point_masses_still_loads():
     assert np.all(np.linalg.eigvalsh(M) > 0)
 
 
-def test_every_fixed_base_example_robot_still_loads():
+@pytest.mark.xdist_group("every_fixed_base_arm")  # each arm's URDF parsed once (conftest.py)
+def test_every_fixed_base_example_robot_still_loads(robot_copy):
     names = [n for n, c in sorted(ROBOTS.items()) if not c.free_flyer and c.urdf_filename]
     assert len(names) >= 20
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for name in names:
-            robot = load_robot(name)
+            robot = robot_copy(name)  # load_robot(name), once per process
             assert np.all(np.linalg.eigvalsh(robot.mass_matrix(robot.q_home)) > 0), name
 
 

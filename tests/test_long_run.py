@@ -10,8 +10,8 @@ from absmc.track import track_setup
 
 
 @pytest.mark.slow
-def test_ten_minutes_on_the_ur5_without_drift():
-    robot = absmc.load_robot("ur5")
+def test_ten_minutes_on_the_ur5_without_drift(robot_copy):
+    robot = robot_copy("ur5")
     setup = track_setup(robot, seed=0, duration=600.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

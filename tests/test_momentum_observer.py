@@ -103,8 +103,8 @@ def test_gain_and_decay_per_joint():
     assert scalar.d_hat.shape == (6,) and not scalar.d_hat.any()
 
 
-def _ur5_case():
-    robot = absmc.load_robot("ur5")
+def _ur5_case(robot_copy):
+    robot = robot_copy("ur5")
     center = np.array([0.0, -1.0, 1.0, 0.0, 0.5, 0.0])
     ref = absmc.SinusoidReference(np.full(6, 0.2), 0.35 * np.pi, center=center)
     return robot, ref, np.array([5.0, 5.0, 3.0, 1.0, 1.0, 0.5])
@@ -113,8 +113,8 @@ def _ur5_case():
 @pytest.mark.parametrize("K_O", [1.0, 10.0, 100.0, 1000.0, 1e4,
                                  (2.0, 5.0, 10.0, 20.0, 50.0, 100.0)],
                          ids=lambda k: "per_joint" if isinstance(k, tuple) else f"{k:g}")
-def test_constant_disturbance_error_decays_like_exp_minus_K_O_t_on_the_ur5(K_O):
-    robot, ref, d0 = _ur5_case()
+def test_constant_disturbance_error_decays_like_exp_minus_K_O_t_on_the_ur5(K_O, robot_copy):
+    robot, ref, d0 = _ur5_case(robot_copy)
     obs = MomentumObserver(K_O, H)
     ctrl = absmc.NDOABSMC(robot, absmc.Gains.for_robot(robot), dt=H, observer=obs)
     assert ctrl.observer is obs and ctrl.path.name == "python"  # no compiled update
@@ -137,8 +137,8 @@ def test_constant_disturbance_error_decays_like_exp_minus_K_O_t_on_the_ur5(K_O):
         assert np.all(np.abs(D[settled]) <= floor)
 
 
-def test_closed_loop_tracking_with_the_momentum_observer_matches_the_ndo_on_the_ur5():
-    robot, ref, d0 = _ur5_case()
+def test_closed_loop_tracking_with_the_momentum_observer_matches_the_ndo_on_the_ur5(robot_copy):
+    robot, ref, d0 = _ur5_case(robot_copy)
     gains = absmc.Gains.for_robot(robot)
     z1 = {}
     for name, obs in (("gmo", MomentumObserver(50.0, H)), ("ndo", None)):
@@ -162,8 +162,8 @@ def test_bad_dt_refused(bad):
         MomentumObserver(10.0, bad)
 
 
-def test_per_joint_gain_of_the_wrong_length_refused_with_the_controller():
-    robot, ref, _ = _ur5_case()
+def test_per_joint_gain_of_the_wrong_length_refused_with_the_controller(robot_copy):
+    robot, ref, _ = _ur5_case(robot_copy)
     with pytest.raises(absmc.ConfigurationError, match="2 entries"):
         absmc.NDOABSMC(robot, dt=H, observer=MomentumObserver([1.0, 2.0], H))
     obs = MomentumObserver([1.0, 2.0], H)

@@ -20,6 +20,7 @@ def rows():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")  # one Dask cluster at a time; `rows` computed once
 def test_local_cluster_sweep_matches_the_trials_run_here(rows):
     assert [(r["trial"], r["controller"]) for r in rows] == [
         (t, c) for t in range(3) for c in ("ndo_absmc", "smc")]
@@ -30,6 +31,7 @@ def test_local_cluster_sweep_matches_the_trials_run_here(rows):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")
 def test_percentiles_are_ordered(rows):
     stats = percentiles(rows, CONFIG.controllers)
     for entry in stats.values():
@@ -52,6 +54,7 @@ def test_a_diverging_trial_is_a_row_not_a_crash(monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("dask")
 def test_montecarlo_command_writes_table_csv_and_boxplot(tmp_path, capsys):
     out = tmp_path / "mc"
     assert main(["montecarlo", "paper", "-n", "2", "--duration", "0.3", "--out", str(out),

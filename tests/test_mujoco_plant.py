@@ -5,7 +5,6 @@ Fixtures in tests/fixtures/mujoco/ are ours: arm3.urdf and MJCF variants of the 
 
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,15 +24,9 @@ FIXED_BASE = sorted(name for name, loader in ROBOTS.items()
                     if not loader.free_flyer and loader.urdf_filename)
 
 
-def load(name):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # example-robot-data's impossible inertias, meshes
-        return absmc.load_robot(name)
-
-
 @pytest.fixture(scope="module")
-def robots():
-    return {name: load(name) for name in ("paper", "ur5", "kinova")}
+def robots(robot_copy):
+    return {name: robot_copy(name) for name in ("paper", "ur5", "kinova")}
 
 
 @pytest.fixture(scope="module")
@@ -121,10 +114,11 @@ def test_paper_point_masses_are_written_exactly(robots):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("every_fixed_base_arm")  # each arm's URDF parsed once (conftest.py)
 @pytest.mark.parametrize("name", FIXED_BASE)
-def test_every_fixed_base_arm_has_pinocchios_dynamics(name):
+def test_every_fixed_base_arm_has_pinocchios_dynamics(name, robot_copy):
     try:
-        robot = load(name)
+        robot = robot_copy(name)
     except absmc.AbsmcError as exc:
         pytest.skip(f"absmc cannot load {name}: {exc}")
     plant = MujocoPlant.from_robot(robot, 1e-3)
@@ -397,12 +391,13 @@ def test_an_unreadable_mjcf_is_refused(arm3, tmp_path):
         MujocoPlant.from_mjcf(tmp_path / "none.xml", arm3, 1e-3)
 
 
-def test_observer_error_on_a_mismatched_plant_is_measured_against_the_lumped_disturbance():
+def test_observer_error_on_a_mismatched_plant_is_measured_against_the_lumped_disturbance(
+        robot_copy):
     """d_lumped for a plant without Pinocchio's dynamics: the one-step estimate from its state."""
     from absmc.track import track_setup
 
     repo = Path(__file__).resolve().parent.parent
-    robot = absmc.load_robot("ur5")
+    robot = robot_copy("ur5")
     setup = track_setup(robot, 0, 1.5)
     plant = MujocoPlant.from_mjcf(repo / "docs" / "examples" / "ur5_mismatched.xml", robot,
                                   1e-3, disturbance=setup.disturbance)

@@ -5,7 +5,6 @@ No timing: scripts/benchmark.py measures speed.
 """
 
 import os
-import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -34,11 +33,10 @@ def bindings_only(monkeypatch):
     monkeypatch.setenv("ABSMC_NATIVE", "0")
 
 
+@pytest.mark.xdist_group("every_fixed_base_arm")  # each arm's URDF parsed once (conftest.py)
 @pytest.mark.parametrize("name", ["paper", "double_pendulum_continuous", *FIXED_BASE])
-def test_compiled_dynamics_are_pinocchios(name):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # effort limits, meshes: not what this test is about
-        robot = absmc.load_robot(name)
+def test_compiled_dynamics_are_pinocchios(name, robot_copy):
+    robot = robot_copy(name)
     model = robot.native_model()
     assert model is not None, "every arm absmc loads has joint kinds the extension knows"
     assert (model.nq, model.nv) == (robot.nq, robot.nv)
@@ -61,8 +59,8 @@ def test_a_joint_kind_it_lacks_keeps_the_bindings():
     assert bridge.native_model(model) is None
 
 
-def test_a_model_that_does_not_match_is_refused_with_a_warning(monkeypatch):
-    robot = absmc.load_robot("ur5")
+def test_a_model_that_does_not_match_is_refused_with_a_warning(monkeypatch, robot_copy):
+    robot = robot_copy("ur5")
     flatten = bridge.flatten
 
     def heavier(model):
@@ -110,12 +108,12 @@ DISTURBANCES = {
 }
 
 
-def _runs(monkeypatch, name, robot_name, disturbance, **kw):
+def _runs(monkeypatch, robot_copy, name, robot_name, disturbance, **kw):
     """The same run on the extension and on the bindings (ABSMC_NATIVE=0)."""
     results = []
     for flag in ("1", "0"):
         monkeypatch.setenv("ABSMC_NATIVE", flag)
-        robot = absmc.load_robot(robot_name)
+        robot = robot_copy(robot_name)  # a copy: its compiled model is decided under this flag
         gains = absmc.Gains.paper() if robot_name == "paper" else absmc.Gains.for_robot(robot)
         reference = (absmc.paper_reference() if robot_name == "paper" else
                      absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot))
@@ -134,14 +132,16 @@ def _assert_same(compiled, bindings):
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
 @pytest.mark.parametrize("robot_name", ["paper", "ur5", "double_pendulum_continuous"])
-def test_both_paths_compute_the_same_run(name, robot_name, monkeypatch):
-    _assert_same(*_runs(monkeypatch, name, robot_name, "paper", duration=1.0, substeps=2))
+def test_both_paths_compute_the_same_run(name, robot_name, monkeypatch, robot_copy):
+    _assert_same(*_runs(monkeypatch, robot_copy, name, robot_name, "paper", duration=1.0,
+                        substeps=2))
 
 
 @pytest.mark.parametrize("disturbance", [d for d in DISTURBANCES if d != "light arm"])
 def test_both_plants_compute_the_same_run_under_every_kind_of_disturbance(disturbance,
-                                                                          monkeypatch):
-    _assert_same(*_runs(monkeypatch, "ndo_absmc", "ur5", disturbance, duration=0.5, substeps=3))
+                                                                          monkeypatch, robot_copy):
+    _assert_same(*_runs(monkeypatch, robot_copy, "ndo_absmc", "ur5", disturbance, duration=0.5,
+                        substeps=3))
 
 
 class StridedTorque(absmc.NDOABSMC):
@@ -151,19 +151,19 @@ class StridedTorque(absmc.NDOABSMC):
         return np.repeat(super().__call__(*args), 2)[::2]
 
 
-def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant():
-    robot = absmc.load_robot("ur5")
+def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant(robot_copy):
+    robot = robot_copy("ur5")
     reference = absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot)
     runs = [absmc.simulate(cls(robot), reference, duration=0.2)
             for cls in (absmc.NDOABSMC, StridedTorque)]
     _assert_same(*runs)
 
 
-def test_step_refuses_state_buffers_of_the_wrong_size():
+def test_step_refuses_state_buffers_of_the_wrong_size(robot_copy):
     from absmc.compiled import kernels
     from absmc.compiled.layout import ControllerState
 
-    robot = absmc.load_robot("ur5")
+    robot = robot_copy("ur5")
     gains = absmc.Gains.for_robot(robot).for_joints(6)
     address = kernels.native_law(kernels.absmc_step)
     state = ControllerState(gains, 1e-3, 6, 6, True)
@@ -181,28 +181,30 @@ def test_step_refuses_state_buffers_of_the_wrong_size():
                             (*good.args[:-1], np.zeros(8, np.float32)))
 
 
-def test_plant_refuses_buffers_of_the_wrong_size():
-    model = absmc.load_robot("kinova").native_model()  # nq = 9, nv = 6
+def test_plant_refuses_buffers_of_the_wrong_size(robot_copy):
+    model = robot_copy("kinova").native_model()  # nq = 9, nv = 6
     with pytest.raises(ValueError, match="9 and 6"):
         bridge.plant_step(model, np.zeros(6), np.zeros(6), 1e3)
     q, v = np.zeros(9), np.zeros(6)
     step = bridge.plant_step(model, q, v, 1e3)
-    q0 = pin.neutral(absmc.load_robot("kinova").model)
+    q0 = pin.neutral(robot_copy("kinova").model)
     assert step(np.zeros(6), v, v, 1e-3, None, None, None) is None
     assert step(q0, v, v, 1e-3, None, None, None) is True
     assert np.all(np.isfinite(q)) and np.any(v != 0)  # it fell under gravity
 
 
 @pytest.mark.parametrize("disturbance", ["none", "light arm"])
-def test_both_plants_compute_the_same_run_on_continuous_joints(disturbance, monkeypatch):
-    _assert_same(*_runs(monkeypatch, "ndo_absmc", "kinova", disturbance, duration=0.5, substeps=2))
+def test_both_plants_compute_the_same_run_on_continuous_joints(disturbance, monkeypatch,
+                                                                robot_copy):
+    _assert_same(*_runs(monkeypatch, robot_copy, "ndo_absmc", "kinova", disturbance, duration=0.5,
+                        substeps=2))
 
 
 @pytest.mark.parametrize("convert", [
     lambda a: a.astype(np.float32), list, lambda a: np.repeat(a, 2)[::2],
     lambda a: np.asfortranarray(np.stack([a, a]))[0]])
-def test_inputs_the_extension_refuses_are_converted(convert):
-    robot = absmc.load_robot("ur5")
+def test_inputs_the_extension_refuses_are_converted(convert, robot_copy):
+    robot = robot_copy("ur5")
     rng = np.random.default_rng(4)
     x = rng.uniform(-1, 1, (5, 6)).astype(np.float32).astype(float)  # exact in float32
     a, b = absmc.NDOABSMC(robot), absmc.NDOABSMC(robot)
@@ -212,8 +214,8 @@ def test_inputs_the_extension_refuses_are_converted(convert):
         np.testing.assert_array_equal(a(*(convert(r) for r in x)), b(*x))
 
 
-def test_bad_inputs_raise_the_usual_errors_on_the_extension():
-    robot = absmc.load_robot("ur5")
+def test_bad_inputs_raise_the_usual_errors_on_the_extension(robot_copy):
+    robot = robot_copy("ur5")
     assert robot.native_model() is not None
     ctrl = absmc.ABSMC(robot)
     ctrl.reset(robot.q_home)

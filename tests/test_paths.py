@@ -15,8 +15,8 @@ from absmc.compiled.step import SlowPathWarning
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    return absmc.load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 def _sample(robot, seed=0):
@@ -117,10 +117,10 @@ def test_the_state_views_are_what_the_step_wrote(ur5):
 
 
 @pytest.mark.parametrize("native", ["1", "0"])
-def test_controllers_sharing_a_robot_run_in_threads(native, monkeypatch):
+def test_controllers_sharing_a_robot_run_in_threads(native, monkeypatch, robot_copy):
     """Each controller owns its working data: threads give the torques of a serial run."""
     monkeypatch.setenv("ABSMC_NATIVE", native)
-    robot = absmc.load_robot("ur5")
+    robot = robot_copy("ur5")  # its compiled model decided under this ABSMC_NATIVE
     samples = [_sample(robot, seed) for seed in range(2)]
 
     def run(ctrl, sample, out):

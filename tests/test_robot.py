@@ -92,8 +92,8 @@ def paper():
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    return load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 # ----------------------------------------------------------------------------- paper arm

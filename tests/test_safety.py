@@ -11,8 +11,8 @@ from absmc import Safety
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    return absmc.load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 Q0 = np.array([0.0, -1.0, 2.5, 0.0, 0.5, 0.0])

@@ -10,8 +10,8 @@ UR5_CENTER = np.array([0.0, -1.0, 1.0, 0.0, 0.5, 0.0])
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    return absmc.load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 def _run(robot, **kw):

@@ -278,8 +278,8 @@ def test_model_mismatch(paper, tmp_path):
     np.testing.assert_allclose(paper.mass_matrix(q)[1, 1], 1.0)
 
 
-def test_plant_with_another_size_is_refused(paper):
-    ur5 = absmc.load_robot("ur5")
+def test_plant_with_another_size_is_refused(paper, robot_copy):
+    ur5 = robot_copy("ur5")
     with pytest.raises(ShapeError, match="nv=6.*nv=2"):
         simulate(SMC(paper), paper_reference(), duration=0.01, plant=ur5)
 

@@ -51,8 +51,8 @@ def test_paper_run_matches_the_plain_version_for_every_controller(name):
                         **_paper_kw(2.0)))
 
 
-def _ur5_case():
-    robot = absmc.load_robot("ur5")
+def _ur5_case(robot_copy):
+    robot = robot_copy("ur5")
     center = np.array([0.0, -1.0, 1.0, 0.0, 0.5, 0.0])
     reference = absmc.SinusoidReference(np.full(6, 0.2), 0.35 * np.pi, center=center)
     eta = tuple((3.0 * np.diag(robot.mass_matrix(center))) ** 2)  # as in test_ndo
@@ -60,16 +60,16 @@ def _ur5_case():
 
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
-def test_ur5_run_matches_the_plain_version(name):
-    robot, gains, reference = _ur5_case()
+def test_ur5_run_matches_the_plain_version(name, robot_copy):
+    robot, gains, reference = _ur5_case(robot_copy)
     lib, plain, ctrl = _both(name, robot, gains, reference, duration=1.0, substeps=2,
                        disturbance=absmc.paper_disturbance(0, 6), q0=reference(0.0)[0] + 0.05)
     _assert_same(lib, plain, ctrl)
 
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
-def test_continuous_joints_match_the_plain_version(name):
-    robot = absmc.load_robot("double_pendulum_continuous")
+def test_continuous_joints_match_the_plain_version(name, robot_copy):
+    robot = robot_copy("double_pendulum_continuous")
     assert (robot.nq, robot.nv) == (4, 2) and not robot.is_vector_space
     reference = absmc.SinusoidReference(0.2, 0.35 * np.pi, robot=robot)
     q0 = robot.integrate(reference(0.0)[0], np.array([0.1, 0.1]))
@@ -81,8 +81,8 @@ def test_continuous_joints_match_the_plain_version(name):
 
 
 @pytest.mark.parametrize("name", ["paper", "ur5", "xarm7"])
-def test_vector_space_models_integrate_and_differ_by_plain_addition(name):
-    robot = absmc.load_robot(name)
+def test_vector_space_models_integrate_and_differ_by_plain_addition(name, robot_copy):
+    robot = robot_copy(name)
     assert robot.is_vector_space
     rng = np.random.default_rng(5)
     for _ in range(50):
@@ -92,8 +92,8 @@ def test_vector_space_models_integrate_and_differ_by_plain_addition(name):
         np.testing.assert_array_equal(pin.difference(robot.model, q, q1), q1 - q)
 
 
-def test_models_with_other_joints_are_not_vector_spaces():
-    assert not absmc.load_robot("kinova").is_vector_space  # continuous joints, nq ≠ nv
+def test_models_with_other_joints_are_not_vector_spaces(robot_copy):
+    assert not robot_copy("kinova").is_vector_space  # continuous joints, nq ≠ nv
 
 
 class SameLawPythonPath(absmc.NDOABSMC):
@@ -128,8 +128,8 @@ def test_python_path_computes_what_the_compiled_step_does(make):
         np.testing.assert_allclose(getattr(slow, name), getattr(fast, name), rtol=0, atol=TOL)
 
 
-def test_inputs_of_any_array_like_give_the_same_torque():
-    robot = absmc.load_robot("ur5")
+def test_inputs_of_any_array_like_give_the_same_torque(robot_copy):
+    robot = robot_copy("ur5")
     rng = np.random.default_rng(8)
     x = rng.uniform(-1, 1, (5, 6))
     taus = []
@@ -165,8 +165,8 @@ def test_bad_input_leaves_the_state_untouched():
 
 
 @pytest.mark.parametrize("name", ["smc", "absmc", "ndo_absmc"])
-def test_estimate_buffers_are_what_the_properties_say(name):
-    robot = absmc.load_robot("ur5")
+def test_estimate_buffers_are_what_the_properties_say(name, robot_copy):
+    robot = robot_copy("ur5")
     ctrl = absmc.make_controller(name, robot, absmc.Gains.for_robot(robot))
     rng = np.random.default_rng(3)
     x = rng.uniform(-0.5, 0.5, (5, 6))

@@ -25,13 +25,14 @@ def test_the_sweep_is_discovered_not_hard_coded():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("every_fixed_base_arm")  # each arm's URDF parsed once (conftest.py)
 @pytest.mark.parametrize("name", FIXED_BASE)
-def test_short_track_on_every_fixed_base_arm(name):
+def test_short_track_on_every_fixed_base_arm(name, robot_copy):
     if not ROBOTS[name].urdf_filename:
         pytest.skip(f"{name} ships only an SDF model; absmc reads URDF")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        robot = absmc.load_robot(name)
+        robot = robot_copy(name)
         setup, _, results = run_track(robot, TrackScenario(duration=0.6,
                                                            controllers=("ndo_absmc",)))
     res = results["ndo_absmc"]
@@ -56,8 +57,8 @@ def test_short_track_on_every_fixed_base_arm(name):
 
 
 @pytest.fixture(scope="module")
-def ur5_runs():
-    robot = absmc.load_robot("ur5")
+def ur5_runs(robot_copy):
+    robot = robot_copy("ur5")
     out = {}
     for payload in (0.0, 2.0):
         setup, _, res = run_track(robot, TrackScenario(payload_kg=payload))
@@ -66,6 +67,7 @@ def ur5_runs():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ur5_runs")  # one worker computes the module's ur5_runs
 def test_ur5_meets_the_issue_targets(ur5_runs):
     metrics, results = ur5_runs[0.0]
     m = metrics["ndo_absmc"]
@@ -75,6 +77,7 @@ def test_ur5_meets_the_issue_targets(ur5_runs):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ur5_runs")  # one worker computes the module's ur5_runs
 def test_ur5_with_a_2kg_payload_still_converges(ur5_runs):
     metrics, results = ur5_runs[2.0]
     m = metrics["ndo_absmc"]
@@ -84,17 +87,18 @@ def test_ur5_with_a_2kg_payload_still_converges(ur5_runs):
     assert np.abs(results["ndo_absmc"].tau - nominal.tau).max() > 1.0
 
 
-def test_reference_outside_the_limits_is_refused():
-    robot = absmc.load_robot("ur5")
+def test_reference_outside_the_limits_is_refused(robot_copy):
+    robot = robot_copy("ur5")
     ref = absmc.SinusoidReference(np.full(6, 4.0), 1.1, center=np.array([0, 0, 0, 0, 0, 0.0]))
     with pytest.raises(absmc.ReferenceLimitError, match="elbow_joint") as info:
         check_reference_within_limits(robot, ref, 10.0)
     assert info.value.upper == pytest.approx(np.pi)
 
 
-def test_track_command_writes_the_documented_keys(tmp_path, capsys):
-    out = tmp_path / "ur5"
-    assert main(["track", "ur5", "--out", str(out), "--duration", "0.3"]) == 0
+def test_track_command_writes_the_documented_keys(track_ur5):
+    # `absmc track ur5 --duration 0.3`, run once for the files that check it (conftest.py)
+    out = track_ur5.folder
+    assert track_ur5.code == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["robot"] == "ur5" and doc["nq"] == doc["nv"] == 6
     assert len(doc["controlled_joints"]) == 6
@@ -104,7 +108,7 @@ def test_track_command_writes_the_documented_keys(tmp_path, capsys):
                 "max_abs_torque_Nm", "observer_rms_error_Nm",
                 "torque_variation_Nm_per_s", "velocity_settling_time_s"} <= set(entry)
     assert (out / "run.npz").exists() and (out / "replay.html").exists()
-    assert "| shoulder_pan_joint | ndo_absmc |" in capsys.readouterr().out
+    assert "| shoulder_pan_joint | ndo_absmc |" in track_ur5.out
 
 
 def test_track_command_gains_and_controller_options(tmp_path):

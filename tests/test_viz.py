@@ -34,8 +34,8 @@ def paper_runs(paper):
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    return absmc.load_robot("ur5")
+def ur5(robot_copy):
+    return robot_copy("ur5")
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,7 @@ def test_show_in_a_notebook(paper):
     assert "<iframe srcdoc=" in out._repr_html_()
 
 
-def test_bad_input(paper, paper_runs):
+def test_bad_input(paper, paper_runs, ur5):
     with pytest.raises(absmc.ConfigurationError):
         viz.replay(paper, [])
     with pytest.raises(absmc.ConfigurationError):
@@ -121,7 +121,7 @@ def test_bad_input(paper, paper_runs):
     with pytest.raises(viz.VizError, match="did you mean tool"):
         viz.replay(paper, paper_runs, frame="tol")
     with pytest.raises(absmc.ShapeError):
-        viz.replay(absmc.load_robot("ur5"), paper_runs[0])
+        viz.replay(ur5, paper_runs[0])
     with pytest.raises(absmc.ShapeError):
         viz.show(paper, [0.0, 0.0, 0.0])
 
@@ -148,6 +148,7 @@ def _listening(port: int) -> list[str]:
     return found
 
 
+@pytest.mark.xdist_group("viewer")  # one live viewer at a time (conftest.py)
 def test_live_server_binds_loopback_and_skips_a_busy_port(paper, paper_runs, capsys):
     if not Path("/proc/net/tcp").exists():
         pytest.skip("needs /proc/net/tcp to see which address the server binds")
@@ -200,6 +201,7 @@ def _screenshot(html: Path, png: Path, profile: Path) -> np.ndarray:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("viewer")  # one Chromium at a time
 @pytest.mark.parametrize("which", ["paper", "ur5"])
 def test_browser_draws_the_robot(which, request, tmp_path):
     if CHROMIUM is None:
