@@ -64,14 +64,8 @@ def timed(f, rounds: int, number: int = 2000) -> float:
 
 def paired(f_ref, f, rounds: int, number: int = 2000) -> tuple[float, float]:
     """(median µs of ``f``, median per-round ratio f / f_ref), both timed in each round."""
-    for _ in range(number // 2):
-        f_ref()
-        f()
-    ref, this = [], []
-    for _ in range(rounds):
-        ref.append(_per_call(f_ref, number))
-        this.append(_per_call(f, number))
-    return float(np.median(this)), float(np.median(np.array(this) / np.array(ref)))
+    _, this, ratio = bench_joints.paired(f_ref, f, rounds, number)
+    return this, ratio
 
 
 def _case(name: str):
