@@ -86,3 +86,61 @@ class Plant(ABC):
     def disturbance(self) -> np.ndarray | None:
         """The disturbance acting at the present sample (nv,) in [N·m], or ``None``."""
         return None
+
+
+class RobotPlant(Plant):
+    """A plant in an absmc :class:`~absmc.robot.Robot`'s coordinates, its state in buffers.
+
+    What :class:`~absmc.plants.PinocchioPlant` and :class:`~absmc.plants.MujocoPlant`
+    share: the sizes of ``robot``, the state and the applied torque as buffers the
+    subclass's :meth:`reset` and :meth:`advance` fill (``_q``, ``_v``, ``_tau_applied``,
+    ``_saturated``), and the disturbance at the present sample ``_k`` from an
+    :class:`absmc.forcing.Forcing` ``_forcing`` (``None`` without one), evaluated once per
+    sample (``_d``, cleared by :meth:`advance`).
+    """
+
+    @property
+    def nq(self) -> int:
+        """Size of a configuration vector q (the controller's)."""
+        return self.robot.nq
+
+    @property
+    def nv(self) -> int:
+        """Size of a velocity vector q̇ (and of τ)."""
+        return self.robot.nv
+
+    @property
+    def q(self) -> np.ndarray:
+        """The configuration now (nq,); a buffer the next :meth:`advance` may overwrite."""
+        return self._q
+
+    @property
+    def v(self) -> np.ndarray:
+        """The velocity now (nv,); a buffer the next :meth:`advance` may overwrite."""
+        return self._v
+
+    @property
+    def tau_applied(self) -> np.ndarray:
+        """The torque applied over the last period (nv,) in [N·m], after the plant's limits."""
+        return self._tau_applied
+
+    @property
+    def saturated(self) -> bool:
+        """Whether some τ_i was clipped in the last period (a limit of the plant's)."""
+        return self._saturated
+
+    @property
+    def disturbance(self) -> np.ndarray | None:
+        """d(t_k, q_k, q̇_k) at the present sample (nv,) [N·m], or ``None`` without one.
+
+        Evaluated once per sample (the plant's first integration stage reuses it).
+
+        Raises:
+            ShapeError: The disturbance does not return nv values.
+            DivergenceError: It is not finite (names the time and joint).
+        """
+        if self._forcing is None:
+            return None
+        if self._d is None:
+            self._d = self._forcing.at_sample(self._k, self.dt * self._k, self._q, self._v)
+        return self._d

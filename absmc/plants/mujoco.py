@@ -67,7 +67,7 @@ import pinocchio as pin
 from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, RobotModelError
 from absmc.forcing import Forcing
-from absmc.plants.base import Plant
+from absmc.plants.base import RobotPlant
 from absmc.plants.pinocchio import _check_state, _checked_disturbance, _torque_limit
 from absmc.robot import Robot
 
@@ -130,7 +130,7 @@ class HeldJoint:
     source: str
 
 
-class MujocoPlant(Plant):
+class MujocoPlant(RobotPlant):
     """A MuJoCo model stepped by MuJoCo's integrator under a held torque.
 
     Build one with :meth:`from_robot` or :meth:`from_mjcf`; the constructor takes a compiled
@@ -416,16 +416,6 @@ class MujocoPlant(Plant):
 
     # ------------------------------------------------------------------ the Plant interface
     @property
-    def nq(self) -> int:
-        """Size of a configuration vector q (the controller's)."""
-        return self.robot.nq
-
-    @property
-    def nv(self) -> int:
-        """Size of a velocity vector q̇ (and of τ)."""
-        return self.robot.nv
-
-    @property
     def effort_limit(self) -> np.ndarray:
         """Torques the plant can apply (nv,) [N·m]: the smaller end of each joint's range.
 
@@ -433,26 +423,6 @@ class MujocoPlant(Plant):
         actuator force ranges and the torque limits given; ``inf`` where none.
         """
         return self._effort_limit.copy()
-
-    @property
-    def q(self) -> np.ndarray:
-        """The configuration now (nq,); a buffer the next :meth:`advance` overwrites."""
-        return self._q
-
-    @property
-    def v(self) -> np.ndarray:
-        """The velocity now (nv,); a buffer the next :meth:`advance` overwrites."""
-        return self._v
-
-    @property
-    def tau_applied(self) -> np.ndarray:
-        """The torque applied over the last period (nv,) [N·m], as MuJoCo applied it."""
-        return self._tau_applied
-
-    @property
-    def saturated(self) -> bool:
-        """Whether some τ_i was clipped in the last period (a range of the plant's)."""
-        return self._saturated
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ after the plant's ranges (ctrl, force, actuator force); τ itself within them."""
@@ -473,21 +443,6 @@ class MujocoPlant(Plant):
         clipped = np.clip(torque, self._act_lo, self._act_hi)
         hit |= np.any(clipped != torque)
         return clipped, bool(hit)
-
-    @property
-    def disturbance(self) -> np.ndarray | None:
-        """d(t_k, q_k, q̇_k) at the present sample (nv,) [N·m], or ``None`` without one.
-
-        Raises:
-            ShapeError: The disturbance does not return nv values.
-            DivergenceError: It is not finite (names the time and joint).
-        """
-        if self._forcing is None:
-            return None
-        if self._d is None:
-            t = self.dt * self._k
-            self._d = self._forcing.at_sample(self._k, t, self._q, self._v)
-        return self._d
 
     def reset(self, q0, v0, *, periods: int | None = None) -> None:
         """Start at (q0, q̇0) at t = 0: held and scene joints at their reference, at rest.

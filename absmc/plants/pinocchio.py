@@ -21,14 +21,14 @@ import pinocchio as pin
 from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, ShapeError
 from absmc.forcing import Forcing
-from absmc.plants.base import Plant
+from absmc.plants.base import RobotPlant
 from absmc.robot import Robot
 
 #: Row of the time-only part (at t, t + h/2, t + h) that each RK4 stage takes.
 _TIME_ROW = (0, 1, 1, 2)
 
 
-class PinocchioPlant(Plant):
+class PinocchioPlant(RobotPlant):
     """A :class:`~absmc.robot.Robot` simulated by RK4 with ABA under a held torque.
 
     Args:
@@ -69,16 +69,6 @@ class PinocchioPlant(Plant):
 
     # ------------------------------------------------------------------ the Plant interface
     @property
-    def nq(self) -> int:
-        """Size of a configuration vector q."""
-        return self.robot.nq
-
-    @property
-    def nv(self) -> int:
-        """Size of a velocity vector q̇ (and of τ)."""
-        return self.robot.nv
-
-    @property
     def effort_limit(self) -> np.ndarray:
         """The limits τ is saturated at (nv,); ``inf`` everywhere without saturation."""
         return np.full(self.nv, np.inf) if self.limit is None else self.limit.copy()
@@ -104,49 +94,12 @@ class PinocchioPlant(Plant):
         self._start = (None if self._forcing is None or self._forcing.state is None
                        else (np.empty(self.nq), np.empty(self.nv)))
 
-    @property
-    def q(self) -> np.ndarray:
-        """The configuration now (nq,); a buffer the next :meth:`advance` may overwrite."""
-        return self._q
-
-    @property
-    def v(self) -> np.ndarray:
-        """The velocity now (nv,); a buffer the next :meth:`advance` may overwrite."""
-        return self._v
-
-    @property
-    def tau_applied(self) -> np.ndarray:
-        """The torque applied over the last period (nv,) in [N·m]."""
-        return self._tau_applied
-
-    @property
-    def saturated(self) -> bool:
-        """Whether some |τ_i| exceeded its limit in the last period (and was clipped)."""
-        return self._saturated
-
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped at the limits; τ itself without limits or when within them."""
         limit = self.limit
         if limit is None or not (np.abs(tau) > limit).any():
             return tau
         return np.clip(tau, -limit, limit)
-
-    @property
-    def disturbance(self) -> np.ndarray | None:
-        """d(t_k, q_k, q̇_k) at the present sample (nv,) [N·m], or ``None`` without one.
-
-        Evaluated once per sample; the RK4 step's first stage reuses it.
-
-        Raises:
-            ShapeError: The disturbance does not return nv values.
-            DivergenceError: It is not finite (names the time and joint).
-        """
-        if self._forcing is None:
-            return None
-        if self._d is None:
-            t = self.dt * self._k
-            self._d = self._forcing.at_sample(self._k, t, self._q, self._v)
-        return self._d
 
     def advance(self, tau: np.ndarray) -> None:
         """Hold τ (after saturation) over one period: ``substeps`` RK4 steps.
