@@ -105,10 +105,57 @@ class SinusoidDisturbance(Disturbance):
         arg = self.omega * np.asarray(times, dtype=float)[:, None] + self.phase
         return np.broadcast_to(self.amplitude * np.sin(arg), (len(times), nv)).copy()
 
+    def sample_grid(self, step, k0, n, offsets, nv):
+        """A sin(ω t + φ) at t = k·step + δ_m, k0 ≤ k < k0 + n (:func:`sines_on_grid`)."""
+        return sines_on_grid(self.amplitude, self.omega, self.phase, step, k0, n, offsets, nv)
+
     def __call__(self, t, q, v):
         """A sin(ω t + φ)."""
         value = self.amplitude * np.sin(self.omega * t + self.phase)
         return value if value.shape == np.shape(v) else np.broadcast_to(value, np.shape(v)).copy()
+
+
+def sines_on_grid(amplitudes, omegas, phases, step: float, k0: int, n: int,
+                  offsets: np.ndarray, nv: int) -> np.ndarray:
+    """Σ_i a_i sin(ω_i t + φ_i) per joint at t = k·step + δ_m, k0 ≤ k < k0 + n: (n, m, nv).
+
+    The times of a simulation's stages lie on such a grid (k the period, δ the stage's
+    offset in it). By angle addition, sin(ω t + φ) = Im(e^{i(ω t_a + φ)} e^{iω(t − t_a)}) with
+    t_a = GRID_ANCHOR·⌊k / GRID_ANCHOR⌋·step the anchor below k: one phasor per anchor and
+    one per distance from it, their products summed over the terms. Equal to the direct
+    evaluation to a few units in the last place of a, for a hundredth of its sines; the
+    anchors are fixed in time, so a value does not depend on k0 or n.
+
+    Args:
+        amplitudes: a (terms, nv) [N·m], or a scalar or (nv,) for one term.
+        omegas: ω, as ``amplitudes`` [rad/s].
+        phases: φ, as ``amplitudes`` [rad].
+        step: The grid's spacing [s] (the control period).
+        k0: The first grid index.
+        n: The number of grid indices.
+        offsets: δ (m,) [s].
+        nv: Number of joints.
+    """
+    rows = [np.asarray(x, dtype=float) for x in (amplitudes, omegas, phases)]
+    a, w, phi = np.broadcast_arrays(*(x if x.ndim == 2 else np.broadcast_to(x, (nv,))[None, :]
+                                      for x in rows))
+    first, last = k0 // GRID_ANCHOR, (k0 + n - 1) // GRID_ANCHOR
+    t_anchor = (GRID_ANCHOR * step) * np.arange(first, last + 1)
+    # A[q, i, j] = a e^{i(ω t_q + φ)}; B[r, m, i, j] = e^{iω(r·step + δ_m)}
+    A = a * np.exp(1j * (w * t_anchor[:, None, None] + phi))
+    shift = (step * np.arange(GRID_ANCHOR))[:, None] + np.asarray(offsets, dtype=float)[None, :]
+    B = np.exp(1j * w * shift[:, :, None, None])
+    # Im(A B) summed over the terms: per joint, [Re A | Im A] @ [Im B ; Re B] (real BLAS)
+    left = np.ascontiguousarray(np.concatenate([A.real, A.imag], axis=1).transpose(2, 0, 1))
+    right = np.concatenate([B.imag, B.real], axis=2)  # (r, m, 2 terms, nv)
+    right = np.ascontiguousarray(right.reshape(-1, right.shape[2], nv).transpose(2, 1, 0))
+    out = np.matmul(left, right).transpose(1, 2, 0)  # (anchors, r·m, nv)
+    skip = k0 - first * GRID_ANCHOR
+    return out.reshape(-1, shift.shape[1], nv)[skip:skip + n]
+
+
+#: Grid points between two anchors of :func:`sines_on_grid`.
+GRID_ANCHOR = 64
 
 
 class ConstantDisturbance(Disturbance):
@@ -181,6 +228,11 @@ class SmoothRandomDisturbance(Disturbance):
         """Σ a_i sin(ω_i t + φ_i) per joint at each time, vectorised."""
         arg = self.omegas * np.asarray(times, dtype=float)[:, None, None] + self.phases
         return (self.amplitudes * np.sin(arg)).sum(axis=1)
+
+    def sample_grid(self, step, k0, n, offsets, nv):
+        """Σ a_i sin(ω_i t + φ_i) at t = k·step + δ_m, k0 ≤ k < k0 + n (:func:`sines_on_grid`)."""
+        return sines_on_grid(self.amplitudes, self.omegas, self.phases, step, k0, n, offsets,
+                             nv)
 
     def __call__(self, t, q, v):
         """Σ a_i sin(ω_i t + φ_i) per joint."""

@@ -3,7 +3,8 @@
 A disturbance is evaluated at every RK4 stage: 4 × substeps times per control period.
 The terms that depend on t alone (:attr:`Disturbance.time_only`: sinusoids, the smooth
 random signal, constants, steps) are sampled here for a block of periods at once,
-vectorised, at exactly the stage times the integrator uses. Viscous friction (d = −k q̇)
+vectorised, at exactly the stage times the integrator uses (sinusoids by angle addition over
+the grid of periods, :func:`absmc.disturbances.sines_on_grid`). Viscous friction (d = −k q̇)
 is added in a compiled loop; only other terms that depend on the state are called at each
 stage (docs/design.md §9).
 """
@@ -75,6 +76,38 @@ class Forcing:
             self._sample_block(k)
         return self._block[k - self._first]
 
+    @staticmethod
+    def substep_mean(stages: np.ndarray) -> np.ndarray:
+        """Simpson's mean (d(t) + 4 d(t + h_s/2) + d(t + h_s)) / 6 over a substep's stages.
+
+        Args:
+            stages: The time-only part at a substep's three stage times, axis −2 of length 3
+                (a row of :meth:`period`, or many of them).
+        """
+        return (stages[..., 0, :] + 4.0 * stages[..., 1, :] + stages[..., 2, :]) / 6.0
+
+    def run_ahead(self, periods: int) -> tuple[np.ndarray, np.ndarray]:
+        """The time-only part of a whole run: at the samples, and held over each substep.
+
+        Returns:
+            d_t at samples 0…``periods`` (periods + 1, nv), and its :meth:`substep_mean`
+            over each substep of periods 0…periods − 1 (periods, substeps, nv); zeros
+            without a time-only term.
+        """
+        nv = len(self.joint_names)
+        at = np.zeros((periods + 1, nv))
+        mean = np.zeros((periods, self.substeps, nv))
+        k = 0
+        while self.timed and k <= periods:
+            self.period(k)
+            block = self._block[k - self._first:][:periods + 1 - k]
+            n = len(block)
+            at[k:k + n] = block[:, 0, 0]
+            m = min(n, periods - k)
+            mean[k:k + m] = self.substep_mean(block[:m])
+            k += n
+        return at, mean
+
     def at_sample(self, k: int, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """D at sample k (time t [s], state q, q̇): what the plant gets at the period's start.
 
@@ -113,10 +146,16 @@ class Forcing:
         hs = self.hs
         t_i = t_k[:, None] + (np.arange(self.substeps) * hs)[None, :]
         stage_times = np.stack([t_i, t_i + 0.5 * hs, t_i + hs], axis=2).ravel()
+        # the stages' offsets in a period, for terms that sample a grid of periods at once
+        offsets = ((np.arange(self.substeps) * hs)[:, None]
+                   + np.array([0.0, 0.5 * hs, hs])[None, :]).ravel()
         d = np.zeros((stage_times.size, nv))
         for term in self.timed:
             try:
-                part = np.asarray(term.sample(stage_times, nv), dtype=float)
+                if hasattr(term, "sample_grid"):
+                    part = term.sample_grid(self.h, k, len(t_k), offsets, nv).reshape(d.shape)
+                else:
+                    part = np.asarray(term.sample(stage_times, nv), dtype=float)
             except ValueError as exc:  # e.g. per-joint values of another length
                 raise ShapeError(f"{type(term).__name__} cannot give the robot's nv={nv} "
                                  f"values per sample: {exc}") from None
