@@ -28,8 +28,11 @@
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <csetjmp>
 #include <cstdint>
+#include <cstdio>
 #include <exception>
 #include <string>
 #include <utility>
@@ -404,6 +407,26 @@ int step_init(StepObject* self, PyObject* args, PyObject*) {
   return 0;
 }
 
+// One control period of a Step at (q, q̇) against (q_d, q̇_d, q̈_d), every pointer to a vector
+// of the model's size: q ⊖ q_d when q is not in a vector space, Pinocchio's three passes,
+// then the law's kernel. Returns the kernel's status.
+std::int64_t step_compute(StepObject* self, const double* q, const double* v, const double* q_d,
+                          const double* v_d, const double* a_d) {
+  const Model& m = *self->owner->model;
+  Data& d = *self->data;
+  const Eigen::Map<const Eigen::VectorXd> qm(q, m.nq), vm(v, m.nv);
+  if (!self->vector_space) {
+    const Eigen::Map<const Eigen::VectorXd> q_dm(q_d, m.nq);
+    Eigen::Map<Eigen::VectorXd> z1(static_cast<double*>(self->z1.buf), m.nv);
+    pin::difference(m, q_dm, qm, z1);
+  }
+  pin::crba(m, d, qm);
+  pin::computeCoriolisMatrix(m, d, qm, vm);
+  pin::computeGeneralizedGravity(m, d, qm);
+  return self->law(q, v, q_d, v_d, a_d, d.M.data(), d.C.data(), d.g.data(),
+                   self->state->data(), m.nq, m.nv);
+}
+
 // Step.run(q, v, q_d, v_d, a_d) -> status: the kernel's (0 OK, 1 bad input), or −1 when an
 // input is not a C-contiguous float64 vector of the model's size (nothing computed).
 PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
@@ -415,27 +438,14 @@ PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
     PyErr_SetString(PyExc_TypeError, "run(q, v, q_d, v_d, a_d) takes 5 arrays");
     return nullptr;
   }
-  const Model& m = *self->owner->model;
-  Data& d = *self->data;
-  const Py_ssize_t nq = m.nq, nv = m.nv;
+  const Py_ssize_t nq = self->owner->model->nq, nv = self->owner->model->nv;
   Buffer q, v, q_d, v_d, a_d;
   if (!q.take_vector(args[0], nq) || !v.take_vector(args[1], nv) ||
       !q_d.take_vector(args[2], nq) || !v_d.take_vector(args[3], nv) ||
       !a_d.take_vector(args[4], nv))
     return PyLong_FromLong(-1);
-  const Eigen::Map<const Eigen::VectorXd> qm(q.doubles(), nq), vm(v.doubles(), nv);
-  if (!self->vector_space) {
-    const Eigen::Map<const Eigen::VectorXd> q_dm(q_d.doubles(), nq);
-    Eigen::Map<Eigen::VectorXd> z1(static_cast<double*>(self->z1.buf), nv);
-    pin::difference(m, q_dm, qm, z1);
-  }
-  pin::crba(m, d, qm);
-  pin::computeCoriolisMatrix(m, d, qm, vm);
-  pin::computeGeneralizedGravity(m, d, qm);
-  const std::int64_t status = self->law(q.doubles(), v.doubles(), q_d.doubles(), v_d.doubles(),
-                                        a_d.doubles(), d.M.data(), d.C.data(), d.g.data(),
-                                        self->state->data(), nq, nv);
-  return PyLong_FromLongLong(status);
+  return PyLong_FromLongLong(
+      step_compute(self, q.doubles(), v.doubles(), q_d.doubles(), v_d.doubles(), a_d.doubles()));
 }
 
 PyMethodDef step_methods[] = {
@@ -594,6 +604,490 @@ PyMethodDef plant_methods[] = {
 
 PyTypeObject PlantType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
+// ------------------------------------------------------------------------------ MujocoLoop
+// simulate()'s periods on a MuJoCo plant, compiled (absmc/plants/mujoco_loop.py; docs/design.md
+// §8.7): per period, the sample's record, the controller's Step, the plant's ranges, the held
+// torque and disturbance as generalised force or actuator control, MuJoCo's steps, the state
+// read back and checked. The arithmetic is the Python loop's (absmc/simulate.py and
+// absmc/plants/mujoco.py), term for term. MuJoCo is reached through the C addresses of
+// mj_step and of its log-handler hooks that the Python side finds in the mujoco package's
+// library: no MuJoCo header or library is needed to build this module.
+
+// MuJoCo's mjLogMessage (mjtype.h, MuJoCo 4): what its log handler receives.
+struct MjLogMessage {
+  int level;  // mjtLogLevel: 3 is mjLOG_ERROR
+  int topic;
+  char subject[1024];
+  const char* body;
+  const char* func;
+  const char* file;
+  int line;
+  int timestamp;
+};
+using MjLogHandler = void (*)(const MjLogMessage*);
+using MjStep = void (*)(const void*, void*);
+using MjSetTlsLogHandler = MjLogHandler (*)(MjLogHandler);
+using MjGetGlobalLogHandler = MjLogHandler (*)();
+constexpr int MJ_LOG_ERROR = 3;
+
+// A MuJoCo error (mju_error) inside mj_step returns to mujoco_steps by longjmp, as the mujoco
+// package's own bindings do: MuJoCo's default would print the error and exit the process.
+thread_local std::jmp_buf mj_jump;
+thread_local char mj_error_text[1100];
+thread_local MjLogHandler mj_forward = nullptr;
+
+void on_mujoco_log(const MjLogMessage* msg) {
+  if (msg->level != MJ_LOG_ERROR) {  // warnings and the rest: to the handler in place
+    if (mj_forward != nullptr) mj_forward(msg);
+    return;
+  }
+  std::snprintf(mj_error_text, sizeof(mj_error_text), "%s%s%s",
+                msg->func != nullptr ? msg->func : "", msg->func != nullptr ? ": " : "",
+                msg->subject);
+  std::longjmp(mj_jump, 1);
+}
+
+struct MujocoFunctions {
+  MjStep step;
+  MjSetTlsLogHandler set_tls;
+  MjGetGlobalLogHandler get_global;
+};
+
+// ``n`` MuJoCo steps; false after a MuJoCo error (its text in mj_error_text). No object in this
+// frame has a destructor: an error comes back here by longjmp.
+bool mujoco_steps(const MujocoFunctions& f, const void* m, void* d, int n) {
+  const MjLogHandler previous = f.set_tls(&on_mujoco_log);
+  const MjLogHandler forward = mj_forward;
+  mj_forward = previous != nullptr ? previous : f.get_global();
+  bool ok = true;
+  if (setjmp(mj_jump) == 0) {
+    for (int i = 0; i < n; ++i) f.step(m, d);
+  } else {
+    ok = false;
+  }
+  mj_forward = forward;
+  f.set_tls(previous);
+  return ok;
+}
+
+// The loop's buffers, in the order of absmc/plants/mujoco_loop.py's BUFFERS; float64 unless
+// said, each may be None where marked (optional).
+enum LoopBuffer {
+  // MuJoCo's mjData (views): qpos, qvel, qfrc_applied, ctrl, qfrc_actuator, the warning
+  // counts (int32)
+  L_QPOS, L_QVEL, L_QFRC_APPLIED, L_CTRL, L_QFRC_ACTUATOR, L_WARNINGS,
+  // index maps (int64): controller q index and qpos address of the plain joints, of the
+  // continuous joints (cos index; sin is next), MuJoCo dof of each velocity, the joints with
+  // a torque actuator and their ctrl index, the warnings of a bad state
+  L_PLAIN_Q, L_PLAIN_ADR, L_COS_Q, L_CONT_ADR, L_DOF, L_MOTOR_JOINT, L_MOTOR_CTRL, L_BAD_STATE,
+  // the plant's ranges (nv): 1/(gear·gain), ctrl range, gain, force range, gear, actuator
+  // force range
+  L_INV_SCALE, L_CTRL_LO, L_CTRL_HI, L_GAIN, L_FORCE_LO, L_FORCE_HI, L_GEAR, L_ACT_LO, L_ACT_HI,
+  // the disturbance (optional): viscous k (nv), the time-only part at the samples (rows, nv),
+  // its mean over each substep (periods, substeps, nv; none: τ held over the period)
+  L_VISCOUS, L_D_SAMPLE, L_D_MEAN,
+  // the reference at the samples: q_d (rows, nq), q̇_d, q̈_d (rows, nv)
+  L_Q_REF, L_V_REF, L_A_REF,
+  // the records (rows, nq or nv): q, q̇, τ, applied τ, d (optional), d̂, D̂ (optional), and
+  // (optional) p = M q̇ and β = Cᵀ q̇ − G of the controller's model at the sample
+  L_REC_Q, L_REC_V, L_REC_TAU, L_REC_APPLIED, L_REC_D, L_REC_DHAT, L_REC_DHAT2, L_REC_P,
+  L_REC_BETA,
+  // the controller's state (views): τ, the applied-torque input (nv), its scalars cs and the
+  // safety scalars ss; its d̂ and D̂ (optional)
+  L_TAU, L_APPLIED_IN, L_CS, L_SS, L_DHAT, L_DHAT2,
+  // the plant's state buffers: q (nq), q̇ (nv), the applied τ (nv)
+  L_PLANT_Q, L_PLANT_V, L_PLANT_APPLIED,
+  N_LOOP_BUFFERS
+};
+
+// Why run() returned (absmc/plants/mujoco_loop.py's names).
+enum LoopStop { DONE, PYTHON_SAMPLE, FAULTED, DIVERGED, MUJOCO_ERROR, BAD_TORQUE };
+
+struct MujocoLoopObject {
+  PyObject_HEAD
+  StepObject* step;
+  PyObject* mj_model;  // the mujoco.MjModel and MjData the addresses are of (held)
+  PyObject* mj_data;
+  const void* m;
+  void* d;
+  MujocoFunctions f;
+  std::vector<Py_buffer>* views;
+  std::vector<bool>* held;
+  void* buf[N_LOOP_BUFFERS];
+  Py_ssize_t len[N_LOOP_BUFFERS];  // items of each buffer (0 for None)
+  Py_ssize_t nq, nv, rows, substeps, n_plain, n_cont, n_motor, n_bad, cs_applied, ss_fault;
+  bool feed_applied, limited;
+  double velocity_bound;
+};
+
+void loop_dealloc(MujocoLoopObject* self) {
+  if (self->views != nullptr) {
+    for (std::size_t k = 0; k < self->views->size(); ++k)
+      if ((*self->held)[k]) PyBuffer_Release(&(*self->views)[k]);
+  }
+  delete self->views;
+  delete self->held;
+  Py_XDECREF(reinterpret_cast<PyObject*>(self->step));
+  Py_XDECREF(self->mj_model);
+  Py_XDECREF(self->mj_data);
+  Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
+}
+
+template <typename T>
+T* loop_buf(const MujocoLoopObject* self, int which) {
+  return static_cast<T*>(self->buf[which]);
+}
+
+// Check every buffer's item count and every index against the arrays it indexes: an index
+// out of range would make run() write outside them.
+bool loop_check(MujocoLoopObject* self) {
+  const Py_ssize_t nq = self->nq, nv = self->nv, rows = self->rows, periods = rows - 1;
+  const Py_ssize_t nqpos = self->len[L_QPOS], nqvel = self->len[L_QVEL];
+  struct Want { int which; Py_ssize_t n; bool optional; };
+  const Want wants[] = {
+      {L_QFRC_APPLIED, nqvel, false}, {L_QFRC_ACTUATOR, nqvel, false},
+      {L_PLAIN_Q, self->n_plain, true}, {L_PLAIN_ADR, self->n_plain, true},
+      {L_CONT_ADR, self->n_cont, true}, {L_DOF, nv, false},
+      {L_MOTOR_CTRL, self->n_motor, true}, {L_INV_SCALE, nv, false}, {L_CTRL_LO, nv, false},
+      {L_CTRL_HI, nv, false}, {L_GAIN, nv, false}, {L_FORCE_LO, nv, false},
+      {L_FORCE_HI, nv, false}, {L_GEAR, nv, false}, {L_ACT_LO, nv, false},
+      {L_ACT_HI, nv, false}, {L_VISCOUS, nv, true}, {L_D_SAMPLE, rows * nv, true},
+      {L_D_MEAN, periods * self->substeps * nv, true}, {L_Q_REF, rows * nq, false},
+      {L_V_REF, rows * nv, false}, {L_A_REF, rows * nv, false}, {L_REC_Q, rows * nq, false},
+      {L_REC_V, rows * nv, false}, {L_REC_TAU, rows * nv, false},
+      {L_REC_APPLIED, rows * nv, false}, {L_REC_D, rows * nv, true},
+      {L_REC_DHAT, rows * nv, true}, {L_REC_DHAT2, rows * nv, true},
+      {L_REC_P, rows * nv, true}, {L_REC_BETA, rows * nv, true}, {L_TAU, nv, false},
+      {L_APPLIED_IN, nv, false}, {L_DHAT, nv, true}, {L_DHAT2, nv, true},
+      {L_PLANT_Q, nq, false}, {L_PLANT_V, nv, false}, {L_PLANT_APPLIED, nv, false}};
+  for (const Want& w : wants) {
+    const bool none = self->buf[w.which] == nullptr;
+    if ((none && !w.optional) || (!none && self->len[w.which] != w.n)) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d holds %zd values, "
+                   "not %zd", w.which, self->len[w.which], w.n);
+      return false;
+    }
+  }
+  const bool pairs = (self->buf[L_REC_DHAT] == nullptr) == (self->buf[L_DHAT] == nullptr) &&
+                     (self->buf[L_REC_DHAT2] == nullptr) == (self->buf[L_DHAT2] == nullptr) &&
+                     (self->buf[L_REC_P] == nullptr) == (self->buf[L_REC_BETA] == nullptr) &&
+                     (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr) &&
+                     self->len[L_MOTOR_JOINT] == self->n_motor &&
+                     self->len[L_COS_Q] == self->n_cont && self->len[L_BAD_STATE] == self->n_bad;
+  auto within = [&](int which, Py_ssize_t n, Py_ssize_t bound) {
+    const std::int64_t* x = loop_buf<std::int64_t>(self, which);
+    for (Py_ssize_t i = 0; i < n; ++i)
+      if (x[i] < 0 || x[i] >= bound) return false;
+    return true;
+  };
+  if (!pairs || self->cs_applied < 0 || self->cs_applied >= self->len[L_CS] ||
+      self->ss_fault < 0 || self->ss_fault >= self->len[L_SS] ||
+      !within(L_PLAIN_Q, self->n_plain, nq) || !within(L_PLAIN_ADR, self->n_plain, nqpos) ||
+      !within(L_COS_Q, self->n_cont, nq - 1) || !within(L_CONT_ADR, self->n_cont, nqpos) ||
+      !within(L_DOF, nv, nqvel) || !within(L_MOTOR_JOINT, self->n_motor, nv) ||
+      !within(L_MOTOR_CTRL, self->n_motor, self->len[L_CTRL]) ||
+      !within(L_BAD_STATE, self->n_bad, self->len[L_WARNINGS]) ||
+      self->n_plain + 2 * self->n_cont != nq) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: inconsistent index maps");
+    return false;
+  }
+  return true;
+}
+
+// MujocoLoop(step, functions, mj_model, mj_data, addresses, buffers, sizes, velocity_bound):
+// ``functions`` the C addresses (mj_step, _mjPRIVATE_setTlsLogHandler,
+// _mjPRIVATE_getGlobalLogHandler); ``addresses`` those of the mjModel and mjData;
+// ``buffers`` a tuple in LoopBuffer's order; ``sizes`` (rows, substeps, feed_applied,
+// limited, cs_applied, ss_fault): samples recorded, MuJoCo steps per period, whether the
+// observer takes the applied τ after a clipped period, whether the plant has ranges, and
+// the indices of the applied-torque flag in cs and of the fault in ss.
+int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
+  PyObject *step_o, *model_o, *data_o, *buffers_o;
+  unsigned long long fn_step, fn_set, fn_get, m_addr, d_addr;
+  Py_ssize_t rows, substeps, cs_applied, ss_fault;
+  int feed, limited;
+  double bound;
+  if (!PyArg_ParseTuple(args, "O!(KKK)OO(KK)O!(nnppnn)d", &StepType, &step_o, &fn_step, &fn_set,
+                        &fn_get, &model_o, &data_o, &m_addr, &d_addr, &PyTuple_Type, &buffers_o,
+                        &rows, &substeps, &feed, &limited, &cs_applied, &ss_fault, &bound))
+    return -1;
+  if (self->step != nullptr) {
+    PyErr_SetString(PyExc_TypeError, "absmc._native.MujocoLoop is initialised once");
+    return -1;
+  }
+  auto* step = reinterpret_cast<StepObject*>(step_o);
+  if (step->owner == nullptr) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: the Step was not initialised");
+    return -1;
+  }
+  if (fn_step == 0 || fn_set == 0 || fn_get == 0 || m_addr == 0 || d_addr == 0 || rows < 2 ||
+      substeps < 1 || PyTuple_GET_SIZE(buffers_o) != N_LOOP_BUFFERS) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: bad addresses or sizes");
+    return -1;
+  }
+  Py_INCREF(step_o);
+  self->step = step;
+  Py_INCREF(model_o);
+  self->mj_model = model_o;
+  Py_INCREF(data_o);
+  self->mj_data = data_o;
+  self->m = reinterpret_cast<const void*>(static_cast<std::uintptr_t>(m_addr));
+  self->d = reinterpret_cast<void*>(static_cast<std::uintptr_t>(d_addr));
+  self->f = {reinterpret_cast<MjStep>(static_cast<std::uintptr_t>(fn_step)),
+             reinterpret_cast<MjSetTlsLogHandler>(static_cast<std::uintptr_t>(fn_set)),
+             reinterpret_cast<MjGetGlobalLogHandler>(static_cast<std::uintptr_t>(fn_get))};
+  self->views = new std::vector<Py_buffer>(N_LOOP_BUFFERS);
+  self->held = new std::vector<bool>(N_LOOP_BUFFERS, false);
+  for (int k = 0; k < N_LOOP_BUFFERS; ++k) {
+    PyObject* obj = PyTuple_GET_ITEM(buffers_o, k);
+    self->buf[k] = nullptr;
+    self->len[k] = 0;
+    if (obj == Py_None) continue;
+    Py_buffer& view = (*self->views)[k];
+    if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
+      return -1;  // loop_dealloc releases what was taken
+    (*self->held)[k] = true;
+    const char* f = view.format;
+    if (f != nullptr && (f[0] == '<' || f[0] == '=' || f[0] == '@')) ++f;
+    const bool is_int = k == L_WARNINGS;
+    const bool is_long = k >= L_PLAIN_Q && k <= L_BAD_STATE;
+    const bool ok = f != nullptr && f[1] == 0 &&
+                    (is_int ? (f[0] == 'i' && view.itemsize == 4)
+                            : is_long ? ((f[0] == 'l' || f[0] == 'q') && view.itemsize == 8)
+                                      : (f[0] == 'd' && view.itemsize == 8));
+    if (!ok) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d has the wrong type",
+                   k);
+      return -1;
+    }
+    self->buf[k] = view.buf;
+    self->len[k] = view.len / view.itemsize;
+  }
+  const Model& model = *step->owner->model;
+  self->nq = model.nq;
+  self->nv = model.nv;
+  self->rows = rows;
+  self->substeps = substeps;
+  self->n_plain = self->len[L_PLAIN_Q];
+  self->n_cont = self->len[L_CONT_ADR];
+  self->n_motor = self->len[L_MOTOR_CTRL];
+  self->n_bad = self->len[L_BAD_STATE];
+  self->cs_applied = cs_applied;
+  self->ss_fault = ss_fault;
+  self->feed_applied = feed != 0;
+  self->limited = limited != 0;
+  self->velocity_bound = bound;
+  return loop_check(self) ? 0 : -1;
+}
+
+// τ through the ctrl, force and actuator-force ranges into ``out``; whether any clipped
+// (MujocoPlant._chain). Unclipped, ``out`` is τ itself.
+bool loop_saturate(const MujocoLoopObject* self, const double* tau, double* out) {
+  const Py_ssize_t nv = self->nv;
+  const double *inv = loop_buf<double>(self, L_INV_SCALE), *gain = loop_buf<double>(self, L_GAIN),
+               *gear = loop_buf<double>(self, L_GEAR);
+  const double *c_lo = loop_buf<double>(self, L_CTRL_LO), *c_hi = loop_buf<double>(self, L_CTRL_HI);
+  const double *f_lo = loop_buf<double>(self, L_FORCE_LO),
+               *f_hi = loop_buf<double>(self, L_FORCE_HI);
+  const double *a_lo = loop_buf<double>(self, L_ACT_LO), *a_hi = loop_buf<double>(self, L_ACT_HI);
+  bool hit = false;
+  auto clip = [&hit](double x, double lo, double hi) {
+    const double y = x < lo ? lo : (x > hi ? hi : x);  // np.clip: max(lo, min(x, hi))
+    hit = hit || y != x;
+    return y;
+  };
+  for (Py_ssize_t i = 0; i < nv; ++i) {
+    const double ctrl = clip(tau[i] * inv[i], c_lo[i], c_hi[i]);
+    const double force = clip(gain[i] * ctrl, f_lo[i], f_hi[i]);
+    out[i] = clip(gear[i] * force, a_lo[i], a_hi[i]);
+  }
+  if (!hit)
+    for (Py_ssize_t i = 0; i < nv; ++i) out[i] = tau[i];
+  return hit;
+}
+
+// The plant's state from MuJoCo's (qpos, qvel) (MujocoPlant._read_state) and whether it is
+// good: no bad-state warning from MuJoCo, finite, every |q̇_i| within the bound
+// (MujocoPlant._check's tests).
+bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
+  const double *qpos = loop_buf<double>(self, L_QPOS), *qvel = loop_buf<double>(self, L_QVEL);
+  const std::int64_t *plain_q = loop_buf<std::int64_t>(self, L_PLAIN_Q),
+                     *plain_adr = loop_buf<std::int64_t>(self, L_PLAIN_ADR),
+                     *cos_q = loop_buf<std::int64_t>(self, L_COS_Q),
+                     *cont_adr = loop_buf<std::int64_t>(self, L_CONT_ADR),
+                     *dof = loop_buf<std::int64_t>(self, L_DOF),
+                     *bad = loop_buf<std::int64_t>(self, L_BAD_STATE);
+  for (Py_ssize_t i = 0; i < self->n_plain; ++i) q[plain_q[i]] = qpos[plain_adr[i]];
+  for (Py_ssize_t i = 0; i < self->n_cont; ++i) {
+    const double theta = qpos[cont_adr[i]];
+    q[cos_q[i]] = std::cos(theta);
+    q[cos_q[i] + 1] = std::sin(theta);
+  }
+  for (Py_ssize_t i = 0; i < self->nv; ++i) v[i] = qvel[dof[i]];
+  const int* warnings = loop_buf<int>(self, L_WARNINGS);
+  for (Py_ssize_t i = 0; i < self->n_bad; ++i)
+    if (warnings[bad[i]] != 0) return false;
+  double qq = 0.0;
+  for (Py_ssize_t i = 0; i < self->nq; ++i) qq += q[i] * q[i];
+  bool ok = std::isfinite(qq);
+  for (Py_ssize_t i = 0; i < self->nv; ++i) ok = ok && std::abs(v[i]) <= self->velocity_bound;
+  return ok;
+}
+
+// p = M q̇ and β = Cᵀ q̇ − G at the Step's last sample, M from the upper triangle CRBA fills.
+void loop_momentum(const MujocoLoopObject* self, const double* v, double* p, double* beta) {
+  const Data& data = *self->step->data;
+  const Py_ssize_t nv = self->nv;
+  for (Py_ssize_t i = 0; i < nv; ++i) {
+    double pi = 0.0, bi = 0.0;
+    for (Py_ssize_t j = 0; j < nv; ++j) {
+      pi += (i <= j ? data.M(i, j) : data.M(j, i)) * v[j];
+      bi += data.C(j, i) * v[j];
+    }
+    p[i] = pi;
+    beta[i] = bi - data.g[i];
+  }
+}
+
+// MujocoLoop.run(k0, k1, clipped) -> (k, stop, clipped, violations, saturated): samples and
+// periods k0 … k1 − 1, from the plant's state buffers. ``stop`` (LoopStop) says where k is:
+// DONE, k = k1; PYTHON_SAMPLE, sample k is for the Python loop (the Step refused it, nothing
+// of it committed); FAULTED, sample k recorded and the safety layer faulted; DIVERGED, period
+// k's end state is bad (in the plant's buffers); MUJOCO_ERROR, MuJoCo stopped in period k
+// (MujocoLoop.error says why); BAD_TORQUE, the Step committed a non-finite τ at sample k.
+// ``clipped``: whether the last period clipped τ and the observer takes the applied τ;
+// ``violations``: clipped periods among those run; ``saturated``: whether the last one clipped.
+PyObject* loop_run(MujocoLoopObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (self->step == nullptr) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop was not initialised");
+    return nullptr;
+  }
+  if (nargs != 3) {
+    PyErr_SetString(PyExc_TypeError, "run(k0, k1, clipped) takes 3 arguments");
+    return nullptr;
+  }
+  const Py_ssize_t k0 = PyLong_AsSsize_t(args[0]), k1 = PyLong_AsSsize_t(args[1]);
+  const int clipped_in = PyObject_IsTrue(args[2]);
+  if (PyErr_Occurred() || clipped_in < 0) return nullptr;
+  if (k0 < 0 || k1 < k0 || k1 > self->rows - 1) {
+    PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop.run: periods %zd to %zd of %zd",
+                 k0, k1, self->rows - 1);
+    return nullptr;
+  }
+  const Py_ssize_t nq = self->nq, nv = self->nv, ns = self->substeps;
+  double *q = loop_buf<double>(self, L_PLANT_Q), *v = loop_buf<double>(self, L_PLANT_V),
+         *applied = loop_buf<double>(self, L_PLANT_APPLIED);
+  const double* tau = loop_buf<double>(self, L_TAU);
+  double *cs = loop_buf<double>(self, L_CS), *ss = loop_buf<double>(self, L_SS);
+  double *qfrc = loop_buf<double>(self, L_QFRC_APPLIED), *ctrl = loop_buf<double>(self, L_CTRL);
+  const double* qfrc_actuator = loop_buf<double>(self, L_QFRC_ACTUATOR);
+  const std::int64_t *dof = loop_buf<std::int64_t>(self, L_DOF),
+                     *motor_joint = loop_buf<std::int64_t>(self, L_MOTOR_JOINT),
+                     *motor_ctrl = loop_buf<std::int64_t>(self, L_MOTOR_CTRL);
+  const double *inv = loop_buf<double>(self, L_INV_SCALE),
+               *viscous = loop_buf<double>(self, L_VISCOUS),
+               *d_sample = loop_buf<double>(self, L_D_SAMPLE),
+               *d_mean = loop_buf<double>(self, L_D_MEAN);
+  std::vector<double> commanded(nv), force(nv);
+  bool clipped = clipped_in != 0, saturated = false;
+  Py_ssize_t violations = 0, k = k0;
+  int stop = DONE;
+  for (; k < k1; ++k) {
+    // the sample: state, controller, records (absmc/simulate.py's loop)
+    std::copy(q, q + nq, loop_buf<double>(self, L_REC_Q) + k * nq);
+    std::copy(v, v + nv, loop_buf<double>(self, L_REC_V) + k * nv);
+    if (clipped) {  // the observer takes what was applied (docs/design.md §9)
+      std::copy(applied, applied + nv, loop_buf<double>(self, L_APPLIED_IN));
+      cs[self->cs_applied] = 1.0;
+    }
+    const std::int64_t status = step_compute(
+        self->step, q, v, loop_buf<double>(self, L_Q_REF) + k * nq,
+        loop_buf<double>(self, L_V_REF) + k * nv, loop_buf<double>(self, L_A_REF) + k * nv);
+    if (status != 0) {
+      cs[self->cs_applied] = 0.0;  // as refused(): the Python loop gives it again
+      stop = PYTHON_SAMPLE;
+      break;
+    }
+    double tt = 0.0;
+    for (Py_ssize_t i = 0; i < nv; ++i) tt += tau[i] * tau[i];
+    std::copy(tau, tau + nv, loop_buf<double>(self, L_REC_TAU) + k * nv);
+    if (double* rec_d = loop_buf<double>(self, L_REC_D)) {  // kernels.add_forcing at τ = 0
+      for (Py_ssize_t i = 0; i < nv; ++i)
+        rec_d[k * nv + i] = 0.0 + (d_sample != nullptr ? d_sample[k * nv + i] : 0.0) -
+                            viscous[i] * v[i];
+    }
+    if (const double* dh = loop_buf<double>(self, L_DHAT))
+      std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT) + k * nv);
+    if (const double* dh = loop_buf<double>(self, L_DHAT2))
+      std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT2) + k * nv);
+    if (double* p = loop_buf<double>(self, L_REC_P))
+      loop_momentum(self, v, p + k * nv, loop_buf<double>(self, L_REC_BETA) + k * nv);
+    if (!std::isfinite(tt)) {
+      stop = BAD_TORQUE;
+      break;
+    }
+    if (ss[self->ss_fault] != 0.0) {  // the run ends on the fault
+      stop = FAULTED;
+      break;
+    }
+    // the period (MujocoPlant.advance)
+    saturated = self->limited && loop_saturate(self, tau, commanded.data());
+    const double* out = saturated ? commanded.data() : tau;
+    std::copy(out, out + nv, force.begin());
+    for (Py_ssize_t j = 0; j < self->n_motor; ++j) {
+      const std::int64_t i = motor_joint[j];
+      ctrl[motor_ctrl[j]] = out[i] * inv[i];
+      force[i] = 0.0;
+    }
+    bool stepped = true;
+    if (d_mean == nullptr) {
+      for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i];
+      stepped = mujoco_steps(self->f, self->m, self->d, static_cast<int>(ns));
+    } else {
+      for (Py_ssize_t s = 0; s < ns && stepped; ++s) {
+        const double* mean = d_mean + (k * ns + s) * nv;
+        for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i] + mean[i];
+        stepped = mujoco_steps(self->f, self->m, self->d, 1);
+      }
+    }
+    if (!stepped) {
+      stop = MUJOCO_ERROR;
+      break;
+    }
+    const bool good = loop_read_state(self, q, v);
+    std::copy(out, out + nv, applied);
+    for (Py_ssize_t j = 0; j < self->n_motor; ++j)
+      applied[motor_joint[j]] = qfrc_actuator[dof[motor_joint[j]]];
+    if (!good) {
+      stop = DIVERGED;
+      break;
+    }
+    if (self->limited) {
+      std::copy(applied, applied + nv, loop_buf<double>(self, L_REC_APPLIED) + k * nv);
+      violations += saturated;
+      clipped = self->feed_applied && saturated;
+    }
+  }
+  return Py_BuildValue("niNnN", k, stop, PyBool_FromLong(clipped), violations,
+                       PyBool_FromLong(saturated));
+}
+
+PyObject* loop_error(MujocoLoopObject*, void*) { return PyUnicode_FromString(mj_error_text); }
+
+PyMethodDef loop_methods[] = {
+    {"run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(loop_run)),
+     METH_FASTCALL,
+     "run(k0, k1, clipped) -> (k, stop, clipped, violations, saturated): simulate's periods "
+     "k0 … k1 − 1 on the MuJoCo plant."},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyGetSetDef loop_getset[] = {
+    {"error", reinterpret_cast<getter>(loop_error), nullptr,
+     "The last MuJoCo error's text (this thread).", nullptr},
+    {nullptr, nullptr, nullptr, nullptr, nullptr}};
+
+PyTypeObject MujocoLoopType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+
 PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "absmc._native",
                          "Pinocchio's passes and a control step kernel in one compiled call.",
                          -1, nullptr};
@@ -626,12 +1120,16 @@ PyMODINIT_FUNC PyInit__native(void) {
                   step_dealloc, step_methods) ||
       !ready_type(PlantType, "absmc._native.Plant",
                   "The simulator's RK4 step with Pinocchio's ABA.", plant_init,
-                  plant_dealloc, plant_methods))
+                  plant_dealloc, plant_methods) ||
+      !ready_type(MujocoLoopType, "absmc._native.MujocoLoop",
+                  "simulate()'s periods on a MuJoCo plant, compiled.", loop_init, loop_dealloc,
+                  loop_methods, loop_getset))
     return nullptr;
   PyObject* mod = PyModule_Create(&moduledef);
   if (mod == nullptr) return nullptr;
   const std::pair<const char*, PyTypeObject*> types[] = {
-      {"Model", &ModelType}, {"Step", &StepType}, {"Plant", &PlantType}};
+      {"Model", &ModelType}, {"Step", &StepType}, {"Plant", &PlantType},
+      {"MujocoLoop", &MujocoLoopType}};
   for (const auto& [name, type] : types) {
     Py_INCREF(type);
     if (PyModule_AddObject(mod, name, reinterpret_cast<PyObject*>(type)) < 0) {

@@ -83,6 +83,18 @@ class DivergenceError(AbsmcError, RuntimeError):
         super().__init__(f"simulation diverged at t = {time:.4f} s on joint {joint!r}: {what}")
 
 
+class PlantError(AbsmcError, RuntimeError):
+    """The plant's simulator stopped with an error of its own (MuJoCo's, say).
+
+    Attributes:
+        time: Simulation time of the period it stopped in, in [s].
+    """
+
+    def __init__(self, time: float, what: str):
+        self.time = time
+        super().__init__(f"the plant's simulator stopped at t = {time:.4f} s: {what}")
+
+
 class ReferenceLimitError(AbsmcError, ValueError):
     """A reference leaves a joint's position limits."""
 

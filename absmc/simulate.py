@@ -202,11 +202,34 @@ def simulate(
     report_every = max(1, rows // 100)
     rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
         "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
-    samples = zip(t_rec.tolist(), rec["q_ref"], rec["v_ref"], rec["a_ref"], strict=True)
+    # p = M q̇ and β = Cᵀ q̇ − G at the samples, for the lumped d of a plant of its own
+    momentum = (None if not mismatch or isinstance(plant, PinocchioPlant) else
+                (np.full((rows, model.nv), np.nan), np.full((rows, model.nv), np.nan)))
+    # the periods in one compiled loop where the plant has one (docs/design.md §8.7)
+    fast = plant.compiled_periods(controller, rec, feed_applied=feed_applied,
+                                  sensed=stream is not None, momentum=momentum)
+    times = t_rec.tolist()
+    q_refs, v_refs, a_refs = rec["q_ref"], rec["v_ref"], rec["a_ref"]
     clipped = False  # whether the last period's applied τ differs from the commanded one
     guarded = getattr(controller, "safety", None) is not None
     end = n_steps  # the last sample: earlier when the safety layer faults
-    for k, (t, q_d, v_d, a_d) in enumerate(samples):
+    k = 0
+    while True:
+        if fast is not None and k < n_steps:
+            chunk_end = min(n_steps, k + report_every)
+            k, clipped, added, faulted = fast.run(k, chunk_end, clipped)
+            violations += added
+            if progress is not None:
+                progress(k / n_steps)
+            if faulted:  # sample k is recorded; the run ends on the fault
+                end = k
+                if saturates:
+                    rec_applied[k] = plant.saturate(rec_tau[k])
+                break
+            if k == chunk_end < n_steps:
+                continue
+            # else sample k here: the last one, or one the compiled step left to Python
+        t, q_d, v_d, a_d = times[k], q_refs[k], v_refs[k], a_refs[k]
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
         if stream is not None:
             q, v = stream.measure(q, v)
@@ -247,6 +270,7 @@ def simulate(
             clipped = feed_applied and plant.saturated
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
+        k += 1
     if progress is not None:
         progress(1.0)
     if end < n_steps:
@@ -265,7 +289,7 @@ def simulate(
         fed = rec_applied if feed_applied else rec_tau
         d_lumped = (_lumped_disturbance(model, plant.robot, rec, fed)
                     if isinstance(plant, PinocchioPlant) else
-                    _one_step_disturbance(model, rec, fed, h))
+                    _one_step_disturbance(model, rec, fed, h, momentum))
     info = {}
     if guarded:
         info["safety"] = controller.safety_report()
@@ -302,20 +326,27 @@ def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
                           torque_limit=torque_limit, velocity_bound=velocity_bound), mismatch
 
 
-def _one_step_disturbance(model: Robot, rec: dict, fed: np.ndarray, h: float) -> np.ndarray:
+def _one_step_disturbance(model: Robot, rec: dict, fed: np.ndarray, h: float,
+                          momentum: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The lumped d over each period, seen through the controller's model, for any plant.
 
     y_k = (p_{k+1} − p_k)/h − τ_k − C_kᵀ q̇_k + G_k with p = M_c q̇ (docs/design.md §3.3):
     the one-step estimate the NDO itself is built on, here from the plant's true recorded
     state, so it needs no access to the plant's dynamics (a MuJoCo plant, a real robot). Row
     k is the mean over period k; the last row repeats the one before. M_c q̇ is RNEA's
-    M q̈ + G at zero velocity and q̈ = q̇, minus G.
+    M q̈ + G at zero velocity and q̈ = q̇, minus G. ``momentum``: (p, β) rows the run
+    already has (from the controller's own passes at the true state), NaN where it has not.
     """
     q, v = rec["q"], rec["v"]
     zero = np.zeros(model.nv)
-    p = np.empty_like(v)
-    beta = np.empty_like(v)
-    for k, (qk, vk) in enumerate(zip(q, v, strict=True)):
+    if momentum is None:
+        p, beta = np.empty_like(v), np.empty_like(v)
+        todo = range(len(q))
+    else:
+        p, beta = (x[:len(q)] for x in momentum)
+        todo = np.flatnonzero(np.isnan(p[:, 0])).tolist()
+    for k in todo:
+        qk, vk = q[k], v[k]
         g = model.gravity(qk)
         p[k] = model.inverse_dynamics(qk, zero, vk) - g
         beta[k] = model.coriolis_matrix(qk, vk).T @ vk - g

@@ -117,9 +117,9 @@ def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
     if model is None:
         return {}
     full = bridge.step(model, kernels.native_law(kernels.absmc_step), robot.is_vector_space,
-                       ctrl.state)
+                       ctrl.state).run
     noop = nb.cfunc(kernels._NATIVE_SIG)(_nothing)
-    passes = bridge.step(model, noop.address, robot.is_vector_space, ctrl.state)
+    passes = bridge.step(model, noop.address, robot.is_vector_space, ctrl.state).run
     _, run = paired(reference_calls, lambda: full(*sample), rounds)
     _, call = paired(reference_calls, lambda: passes(*sample), rounds)
     return {"compiled_run_over_a": run, "compiled_passes_and_call_over_a": call,
@@ -232,15 +232,20 @@ def bench_robot(name: str, rounds: int) -> dict:
 def mujoco_ur5(rounds: int) -> dict:
     """A 10 s UR5 run of ndo_absmc on the MuJoCo plant against MuJoCo's own stepping [s].
 
-    The bare side makes the same ``mj_step`` calls (substeps per period, from the same
-    model) with nothing else; both are timed in each of ``rounds`` rounds (at most 5), and
-    the ratio is the median of the per-round ratios. The track scenario's disturbance, 2
-    substeps, RK4.
+    The run is ``absmc.simulate`` on a plant built once (simulate resets it: the
+    disturbance's sampling, the loop, the records and the lumped-disturbance estimate are
+    timed; MuJoCo's compilation of the URDF, paid once per plant, is timed apart as
+    ``build_s``). The bare side makes the same ``mj_step`` calls (substeps per period, from
+    the same model) with nothing else. Both are timed in each of ``rounds`` rounds (at most
+    5), and the ratio is the median of the per-round ratios. The track scenario's
+    disturbance, 2 substeps, RK4. ``loop`` says whether the compiled loop ran
+    (absmc/plants/mujoco_loop.py).
     """
     try:
         import mujoco
     except ImportError:
         return {"skipped": "mujoco is not installed (pip install 'absmc[mujoco]')"}
+    from absmc.plants import mujoco_loop
     from absmc.plants.mujoco import MujocoPlant
     from absmc.track import track_setup
 
@@ -252,9 +257,13 @@ def mujoco_ur5(rounds: int) -> dict:
         return MujocoPlant.from_robot(robot, 1e-3, disturbance=setup.disturbance,
                                       substeps=substeps)
 
+    t0 = time.perf_counter()
+    run_plant = plant()
+    build = time.perf_counter() - t0
+
     def run():
         absmc.simulate(absmc.NDOABSMC(robot), setup.reference, duration=10.0,
-                       q0=setup.q0, plant=plant())
+                       q0=setup.q0, plant=run_plant)
 
     bare_plant = plant()
     model, data = bare_plant.model, bare_plant.data
@@ -266,6 +275,10 @@ def mujoco_ur5(rounds: int) -> dict:
 
     run()
     bare()
+    ctrl = absmc.NDOABSMC(robot)
+    ctrl.reset(setup.q0, np.zeros(robot.nv))
+    run_plant.reset(setup.q0, np.zeros(robot.nv))
+    why_not = mujoco_loop.why_not(run_plant, ctrl, False)
     runs, bares = [], []
     for _ in range(min(rounds, 5)):
         t0 = time.perf_counter()
@@ -277,7 +290,8 @@ def mujoco_ur5(rounds: int) -> dict:
         bares.append(t2 - t1)
     return {"run_s": float(np.median(runs)), "bare_mj_step_s": float(np.median(bares)),
             "run_over_bare": float(np.median(np.array(runs) / np.array(bares))),
-            "substeps": substeps}
+            "build_s": build, "substeps": substeps,
+            "loop": "compiled" if not why_not else f"python ({why_not})"}
 
 
 def _trial_stepping(config, trial: int) -> float:

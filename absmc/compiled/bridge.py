@@ -165,7 +165,7 @@ def native_model(model: pin.Model, name: str = "robot"):
 
 
 def step(native, address: int, vector_space: bool, state):
-    """A bound ``run(q, v, q_d, v_d, a_d) -> status`` of one compiled period.
+    """The ``absmc._native.Step`` of one compiled period: ``.run(q, v, q_d, v_d, a_d) -> status``.
 
     Args:
         native: The extension's model (:func:`native_model`).
@@ -186,7 +186,7 @@ def step(native, address: int, vector_space: bool, state):
         raise ValueError(f"absmc.compiled.bridge.step: the state is for nv = {state.nv}, the "
                          f"model has nv = {native.nv}")
     state.check_sizes()
-    return _native.Step(native, address, vector_space, state.z1, state.args).run
+    return _native.Step(native, address, vector_space, state.z1, state.args)
 
 
 def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):

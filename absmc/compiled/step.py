@@ -86,6 +86,8 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
                  checked: Callable, hold: Callable | None = None) -> Callable:
     """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) on a compiled path.
 
+    On the native path ``run.native_step`` is the ``absmc._native.Step`` it calls.
+
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
     which converts them or raises ShapeError / NonFiniteError, and the step runs once more.
@@ -104,8 +106,9 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
     from absmc.compiled import kernels
 
     if path.name == NATIVE:
-        step = bridge.step(robot.native_model(), kernels.native_law(kernel),
-                           robot.is_vector_space, state)
+        native = bridge.step(robot.native_model(), kernels.native_law(kernel),
+                             robot.is_vector_space, state)
+        step = native.run
         tau, ok, give_applied = state.tau, kernels.OK, state.give_applied
 
         def run(q, v, q_d, v_d, a_d, tau_applied=None):
@@ -119,6 +122,7 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
                     return tau.copy()
                 return run(*[np.ascontiguousarray(x) for x in inputs], tau_applied)
             return tau.copy()
+        run.native_step = native  # for a compiled closed loop (absmc/plants/mujoco_loop.py)
         return run
     return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked, hold)
 

@@ -87,6 +87,17 @@ class Plant(ABC):
         """The disturbance acting at the present sample (nv,) in [N·m], or ``None``."""
         return None
 
+    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
+                         momentum=None):
+        """:func:`absmc.simulate`'s periods on this plant as one compiled loop, or ``None``.
+
+        Called after both resets. A plant that can run the whole period (controller,
+        records, its own step) compiled returns an object whose ``run(k0, k1, clipped)``
+        does so (:class:`absmc.plants.mujoco_loop.CompiledPeriods`); ``None`` (the default)
+        leaves the periods to simulate's Python loop.
+        """
+        return None
+
 
 class RobotPlant(Plant):
     """A plant in an absmc :class:`~absmc.robot.Robot`'s coordinates, its state in buffers.

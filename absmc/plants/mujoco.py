@@ -65,7 +65,7 @@ import numpy as np
 import pinocchio as pin
 
 from absmc.disturbances import Disturbance
-from absmc.errors import ConfigurationError, DivergenceError, RobotModelError
+from absmc.errors import ConfigurationError, DivergenceError, PlantError, RobotModelError
 from absmc.forcing import Forcing
 from absmc.plants.base import RobotPlant
 from absmc.plants.pinocchio import _check_state, _checked_disturbance, _torque_limit
@@ -424,6 +424,19 @@ class MujocoPlant(RobotPlant):
         """
         return self._effort_limit.copy()
 
+    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
+                         momentum=None):
+        """The run's periods in one compiled loop (:mod:`absmc.plants.mujoco_loop`), or None.
+
+        ``None`` when the loop does not apply (:func:`~absmc.plants.mujoco_loop.why_not`).
+        """
+        from absmc.plants import mujoco_loop
+
+        if mujoco_loop.why_not(self, controller, sensed):
+            return None
+        return mujoco_loop.CompiledPeriods(self, controller, rec, feed_applied=feed_applied,
+                                           momentum=momentum)
+
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ after the plant's ranges (ctrl, force, actuator force); τ itself within them."""
         if not self._limited:
@@ -449,6 +462,7 @@ class MujocoPlant(RobotPlant):
 
         Raises:
             ShapeError, NonFiniteError: q0 or v0 is not a finite vector of its size.
+            PlantError: MuJoCo stopped with an error of its own.
         """
         mj, model, data = self._mj, self.model, self.data
         q0 = self.robot.check_q(q0, "q0")
@@ -468,7 +482,10 @@ class MujocoPlant(RobotPlant):
         # whether qfrc_applied stays τ over the period (d is friction at most)
         self._held = forcing is None or (not forcing.timed and forcing.state is None)
         model.dof_damping[self._dof_at] = damping
-        mj.mj_forward(model, data)
+        try:
+            mj.mj_forward(model, data)
+        except mj.FatalError as exc:
+            raise PlantError(0.0, f"MuJoCo: {_first_line(exc)}") from None
         self._q, self._v = q0.copy(), v0.copy()
         self._k = 0
         self._d = None
@@ -483,6 +500,7 @@ class MujocoPlant(RobotPlant):
         Raises:
             DivergenceError: The state became non-finite, MuJoCo found it unstable, or some
                 |q̇_i| passed the bound.
+            PlantError: MuJoCo stopped with an error of its own (mju_error).
         """
         data = self.data
         applied = self.saturate(tau)
@@ -496,7 +514,7 @@ class MujocoPlant(RobotPlant):
             force[motor] = 0.0
         if self._held:
             data.qfrc_applied[self._dof_at] = force
-            self._mj.mj_step(self.model, data, self.substeps)
+            self._mj_steps(self.substeps)
         else:
             self._step_forced(force, self.disturbance)
         self._k += 1
@@ -516,7 +534,7 @@ class MujocoPlant(RobotPlant):
             force: The torque applied as generalised force (nv,) [N·m].
             d: The disturbance recorded at the sample (nv,) [N·m].
         """
-        mj, model, data, forcing = self._mj, self.model, self.data, self._forcing
+        data, forcing = self.data, self._forcing
         timed = forcing.period(self._k)
         state = forcing.state
         t, hs = self.dt * self._k, self.dt / self.substeps
@@ -528,14 +546,21 @@ class MujocoPlant(RobotPlant):
         for i in range(self.substeps):
             total = force.copy()
             if timed is not None:  # the Simpson mean over the step's stage times
-                total += (timed[i, 0] + 4.0 * timed[i, 1] + timed[i, 2]) / 6.0
+                total += forcing.substep_mean(timed[i])
             if state is not None:
                 if i > 0:
                     self._read_state(q, v)
                     other = _checked_disturbance(state(t + i * hs, q, v), t + i * hs, self.robot)
                 total += other
             data.qfrc_applied[self._dof_at] = total
-            mj.mj_step(model, data)
+            self._mj_steps(1)
+
+    def _mj_steps(self, n: int) -> None:
+        """``n`` MuJoCo steps; an error of MuJoCo's own (mju_error) as a PlantError."""
+        try:
+            self._mj.mj_step(self.model, self.data, n)
+        except self._mj.FatalError as exc:
+            raise PlantError(self.dt * self._k, f"MuJoCo: {_first_line(exc)}") from None
 
     def _read_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """MuJoCo's (qpos, qvel) into the controller's (q, q̇) buffers."""
