@@ -234,6 +234,9 @@ def _cmd_paper(args) -> int:
 
     if bridge.enabled():  # smc's kernel is compiled here, absmc's alongside (cold cache)
         kernels.compile_in_background(kernels.absmc_step)
+    from absmc import figures
+
+    figures.import_in_background()  # while the runs go on (and wait for that compile)
     from absmc.output import run_folder
     from absmc.paper import (
         GMO_CONTROLLER,

@@ -6,6 +6,10 @@ estimate), plus the tracking errors on a log scale.
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +56,17 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def import_in_background() -> threading.Thread:
+    """Start importing matplotlib (:func:`pyplot`) in a thread, for figures drawn later.
+
+    The import takes about a second; a command that first waits on something else (absmc
+    paper's first run waits for numba compiling in another process) gets it for free.
+    """
+    thread = threading.Thread(target=pyplot, name="absmc-import-matplotlib", daemon=True)
+    thread.start()
+    return thread
 
 
 def _label(name: str) -> str:
@@ -173,6 +188,94 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
         ax_e.set_xlabel("t [s]")
     blocks[0][0].legend(fontsize=8)
     return save_figure(fig, path)
+
+
+def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dict[str, Path]:
+    """Write each figure of ``jobs`` ({name: (path, draw)}) atomically, two at a time.
+
+    matplotlib draws on one core, and a command's figures are independent: on Linux the
+    later half of them is drawn in a forked process while this one draws the first half
+    (the paper's four took about 2.5 s one after the other). Elsewhere, with one figure,
+    or when the forked process fails in any way, this process draws them all; each file
+    appears whole or not at all (:func:`absmc.output.write_atomically`).
+
+    Returns:
+        {name: path}, in the order of ``jobs``.
+
+    Raises:
+        OutputError: A file cannot be written.
+    """
+    from absmc.output import write_atomically
+
+    names = list(jobs)
+    here, there = names[:(len(names) + 1) // 2], names[(len(names) + 1) // 2:]
+    # a stop signal during the fork would be raised in an at-fork hook, which Python
+    # ignores: the run would go on; blocked, it is raised below, where it stops the run
+    blocked = _block_stop_signals()
+    child = None
+    try:
+        child = _draw_forked([jobs[name] for name in there]) if there else None
+        _unblock(blocked)
+        blocked = None
+        if child is None:
+            here, there = names, []
+        for name in here:
+            write_atomically(*jobs[name])
+    except BaseException:
+        if blocked is not None:
+            _unblock(blocked)
+        if child is not None:
+            child.kill()
+            child.join()
+        raise
+    if child is not None:
+        child.join()
+        if child.exitcode != 0:  # draw them here: a real error then says what it is
+            for name in there:
+                write_atomically(*jobs[name])
+    return {name: jobs[name][0] for name in names}
+
+
+#: The signals that stop an absmc command (absmc.cli): blocked while a process forks.
+_STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                      if hasattr(signal, name))
+
+
+def _block_stop_signals():
+    """Block the stop signals in this thread; the mask before, or ``None`` where unsupported."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+
+
+def _unblock(mask) -> None:
+    """Restore the mask :func:`_block_stop_signals` returned (a pending signal is raised)."""
+    if mask is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _draw_forked(jobs):
+    """A forked process writing ``jobs`` (exit status 0 when all were written), or ``None``."""
+    import multiprocessing
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return None
+    from absmc.output import write_atomically
+
+    def draw():
+        try:
+            for path, write in jobs:
+                write_atomically(path, write)
+        except BaseException:  # quietly: the parent draws them again and says why
+            os._exit(1)
+
+    try:
+        process = multiprocessing.get_context("fork").Process(target=draw, daemon=True)
+        process.start()
+    except (OSError, ValueError):
+        return None
+    return process
 
 
 def save_figure(fig, path: Path) -> Path:

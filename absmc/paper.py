@@ -32,7 +32,6 @@ from absmc.observers.momentum import MomentumObserver
 from absmc.observers.ndo import lower_triangular_ones
 from absmc.output import (
     RunFolder,
-    write_atomically,
     write_json,
     write_npz,
     write_text,
@@ -456,24 +455,21 @@ def _write_paper_files(out: Path, scenario: PaperScenario, results: dict[str, Si
     for name, res in results.items():
         arrays.update(res.arrays(prefix=f"{name}/"))
     paths["run.npz"] = write_npz(out / "run.npz", arrays)
-    paths["fig2_tracking.png"] = write_atomically(out / "fig2_tracking.png",
-                                         lambda p: figures.tracking_figure(results, p))
-    paths["fig3_torques.png"] = write_atomically(out / "fig3_torques.png",
-                                        lambda p: figures.torque_figure(results, p))
+    jobs = {"fig2_tracking.png": lambda p: figures.tracking_figure(results, p),
+            "fig3_torques.png": lambda p: figures.torque_figure(results, p)}
     observed = [r for name, r in results.items()
                 if name != GMO_CONTROLLER and not np.all(np.isnan(r.d_hat))]
     if observed:
-        paths["fig4_observer.png"] = write_atomically(out / "fig4_observer.png",
-                                             lambda p: figures.observer_figure(observed[-1], p))
+        jobs["fig4_observer.png"] = lambda p: figures.observer_figure(observed[-1], p)
     if GMO_CONTROLLER in results:
-        paths["fig4_observer_gmo.png"] = write_atomically(
-            out / "fig4_observer_gmo.png",
-            lambda p: figures.observer_figure(results[GMO_CONTROLLER], p))
+        jobs["fig4_observer_gmo.png"] = lambda p: figures.observer_figure(
+            results[GMO_CONTROLLER], p)
     # the metrics' settling band; the reference's when every run faulted
     tol = (np.asarray(next(iter(metrics.values())).position_tolerance_rad) if metrics
            else SETTLING_FRACTION * paper_reference().amplitude)
-    paths["errors.png"] = write_atomically(out / "errors.png",
-                                  lambda p: figures.error_figure(results, tol, p))
+    jobs["errors.png"] = lambda p: figures.error_figure(results, tol, p)
+    paths.update(figures.write_figures({name: (out / name, draw)
+                                        for name, draw in jobs.items()}))
     comparison = comparison_markdown(scenario, metrics, margin)
     if scenario.safety is not None:
         comparison += "\n".join([*safety_markdown(scenario.safety, results), ""])

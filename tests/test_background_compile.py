@@ -34,3 +34,13 @@ def test_native_law_waits_for_the_child_and_loads_its_kernel():
 def test_a_child_that_fails_leaves_the_compile_to_the_parent():
     res = _run("fail")
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+
+
+def test_matplotlib_is_imported_in_a_thread_on_the_agg_backend():
+    code = ("import sys; from absmc import figures; assert 'matplotlib' not in sys.modules; "
+            "t = figures.import_in_background(); t.join(60); "
+            "import matplotlib; print('matplotlib.pyplot' in sys.modules, "
+            "matplotlib.get_backend().lower())")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.split() == ["True", "agg"], res.stderr

@@ -143,3 +143,36 @@ def test_title_clears_the_top_panels(nv):
         assert title_bottom >= max(tops)
     finally:
         plt.close(fig)
+
+
+def _jobs(results, folder, fail_in_child_of=None):
+    """The paper's four figures as write_figures jobs; optionally failing in a forked child."""
+    import os
+
+    def guarded(draw):
+        def write(path):
+            if fail_in_child_of is not None and os.getpid() != fail_in_child_of:
+                raise RuntimeError("the forked process fails")
+            draw(path)
+        return write
+    draws = {"tracking.png": lambda p: figures.tracking_figure(results, p),
+             "torques.png": lambda p: figures.torque_figure(results, p),
+             "observer.png": lambda p: figures.observer_figure(results["ndo_absmc"], p),
+             "errors.png": lambda p: figures.error_figure(results, np.full(2, 0.01), p)}
+    return {name: (folder / name, guarded(draw)) for name, draw in draws.items()}
+
+
+def test_figures_drawn_two_at_a_time_are_the_ones_drawn_in_a_row(tmp_path):
+    import os
+
+    results = {c: fake_result(c, 2, seed) for seed, c in enumerate(CONTROLLERS)}
+    (tmp_path / "row").mkdir()
+    for name, (path, draw) in _jobs(results, tmp_path / "row").items():
+        draw(path)
+    for case, fail in (("forked", None), ("child_fails", os.getpid())):
+        (tmp_path / case).mkdir()
+        paths = figures.write_figures(_jobs(results, tmp_path / case, fail))
+        assert list(paths) == ["tracking.png", "torques.png", "observer.png", "errors.png"]
+        for name, path in paths.items():  # a failed child's half drawn again here
+            assert path.read_bytes() == (tmp_path / "row" / name).read_bytes(), (case, name)
+        assert sorted(p.name for p in (tmp_path / case).iterdir()) == sorted(paths)
