@@ -167,7 +167,7 @@ def test_figures_drawn_two_at_a_time_are_the_ones_drawn_in_a_row(tmp_path):
 
     results = {c: fake_result(c, 2, seed) for seed, c in enumerate(CONTROLLERS)}
     (tmp_path / "row").mkdir()
-    for name, (path, draw) in _jobs(results, tmp_path / "row").items():
+    for path, draw in _jobs(results, tmp_path / "row").values():
         draw(path)
     for case, fail in (("forked", None), ("child_fails", os.getpid())):
         (tmp_path / case).mkdir()
