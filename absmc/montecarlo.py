@@ -22,6 +22,7 @@ import csv
 import functools
 import logging
 import math
+import queue
 import socket
 import threading
 import time
@@ -49,6 +50,27 @@ NO_WORKER_TIMEOUT_S = 30.0
 POLL_S = 0.5
 #: Scheduler event topic where each trial, as it starts on a worker, logs [sweep id, trial].
 STARTED_TOPIC = "absmc-trial-started"
+#: Dask settings of the local cluster's worker processes (only theirs: the client's, the
+#: scheduler's and a hand-started ``dask worker``'s stay as they are). A worker's event
+#: loop shares the process, and the GIL, with the trial it runs, and the trial's compiled
+#: kernels release the GIL at every call: each time the loop wakes up it takes the GIL,
+#: and the trial waits. Dask's defaults wake it every 10 ms to sample the trial's stack
+#: (the profiler, for the dashboard, which a sweep's cluster does not serve), every 20 ms
+#: to time the loop itself, every 100 ms to read the process's memory and every 500 ms to
+#: read its CPU, memory, network and disk counters. Measured on UR5 trials, two workers
+#: running the same trials side by side, one with these settings: that one took 4 % less
+#: time per trial, and its process outside the trial a third of the CPU (8 against 24 ms
+#: a trial). Workers started by hand can be given the same settings through the
+#: environment: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
+#: DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL=1s
+#: DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL=5s
+#: DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL=1s dask worker ...``.
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",  # warns still of a loop blocked > tick.limit (3 s)
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",  # pause/spill checks: trials are small
+}
 
 
 class ClusterError(AbsmcError, RuntimeError):
@@ -296,13 +318,16 @@ def _quiet_dask():
 
 
 def _local_cluster():
-    """A LocalCluster on 127.0.0.1 without workers yet: starting them may be interrupted."""
+    """A LocalCluster on 127.0.0.1 without workers yet: starting them may be interrupted.
+
+    Its worker processes run with :data:`LOCAL_WORKER_CONFIG`.
+    """
     from distributed import LocalCluster
 
     try:
         return LocalCluster(n_workers=0, threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address=None,
-                            silence_logs=logging.CRITICAL)
+                            silence_logs=logging.CRITICAL, config=dict(LOCAL_WORKER_CONFIG))
     except OSError as exc:
         raise ConfigurationError(f"cannot start a local Dask cluster: {exc}") from None
 
@@ -355,9 +380,14 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
     Fails (:class:`ClusterError`) when the cluster does. A trial's future is released
     once its rows are here: a worker lost later then costs no rerun of the trials whose
     results it still held.
-    """
-    from distributed import CancelledError, wait
 
+    Each future reports its end once, through a done-callback into a queue: the work of
+    waiting grows with the number of trials, not with its square. (``distributed.wait`` on
+    the pending futures, called once per finished trial, made a waiter per pending future
+    each time and left it behind: in a LocalCluster that work ran on the event loop the
+    scheduler shares, a fifth of a core of a 2-core machine over a 1000-trial sweep, and
+    stalled the scheduler's handing out of trials.)
+    """
     sweep = uuid.uuid4().hex
     starts = Counter()
 
@@ -370,23 +400,27 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
     futures = client.map(_trial_on_worker, [config] * config.trials, range(config.trials),
                          [sweep] * config.trials, pure=False)
     trial_of = {f.key: i for i, f in enumerate(futures)}
-    pending, rows, done_count = set(futures), [], 0
+    pending = {f.key: f for f in futures}
+    finished = queue.SimpleQueue()  # each future once, as it ends (done, erred, cancelled)
+    for future in futures:
+        future.add_done_callback(finished.put)
+    rows, done_count = [], 0
     idle_since = None
     while pending:
         lost = f"lost the Dask scheduler {scheduler} ({done_count} of {config.trials} trials done)"
         try:
-            done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            done = set()
-        except CancelledError:  # the client lost the scheduler and cancelled every future
-            raise ClusterError(lost) from None
-        for future in done:
+            future = finished.get(timeout=POLL_S)
+        except queue.Empty:
+            future = None
+        if future is not None:
+            if future.cancelled():  # the client lost the scheduler and cancelled every future
+                raise ClusterError(lost)
             rows.extend(_rows(future, trial_of[future.key], scheduler))
             future.release()
+            del pending[future.key]
             done_count += 1
             if progress is not None:
                 progress("trials", done_count / config.trials)
-        if done:
             idle_since = None
             continue
         if client.status != "running":

@@ -357,18 +357,33 @@ def montecarlo_sweep(trials: int, stepping_s: float, workers: int = 2) -> dict:
 
     The floor is trials × one trial's compiled stepping ÷ workers (``stepping_s`` from
     :func:`montecarlo_trial`); the sweep's time runs from the call to the last trial's row,
-    cluster start and each worker's warm-up included.
+    cluster start and each worker's warm-up included. Where the CPU went: this process's
+    (the client, and the local cluster's scheduler and nannies), the worker processes'
+    (reaped when the cluster closes), and the machine's load average over the last minute
+    before and after (other work on the machine slows the sweep too).
     """
+    import resource
+
     from absmc.montecarlo import MonteCarloConfig, run_sweep
 
     config = MonteCarloConfig(robot="ur5", trials=trials)
+
+    def cpu(who):
+        usage = resource.getrusage(who)
+        return usage.ru_utime + usage.ru_stime
+
+    load_before = os.getloadavg()[0]
+    own, children = cpu(resource.RUSAGE_SELF), cpu(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     rows = run_sweep(config, workers=workers)
     wall = time.perf_counter() - t0
+    own, children = cpu(resource.RUSAGE_SELF) - own, cpu(resource.RUSAGE_CHILDREN) - children
     assert len(rows) == trials * len(config.controllers)
     floor = trials * stepping_s / workers
     return {"trials": trials, "workers": workers, "sweep_s": wall, "floor_s": floor,
-            "sweep_over_floor": wall / floor, "trials_per_s_per_core": trials / wall / workers}
+            "sweep_over_floor": wall / floor, "trials_per_s_per_core": trials / wall / workers,
+            "client_process_cpu_s": own, "worker_processes_cpu_s": children,
+            "load_average_before_after": [load_before, os.getloadavg()[0]]}
 
 
 def startup_costs() -> dict:

@@ -75,3 +75,31 @@ def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
                  str(tmp_path), "--scheduler", "tcp://127.0.0.1:9"])
     assert code == 2
     assert "cannot reach the Dask scheduler" in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def _worker_settings(dask_worker):
+    import dask
+
+    import absmc.montecarlo as montecarlo
+
+    return ({key: dask.config.get(key) for key in montecarlo.LOCAL_WORKER_CONFIG},
+            sorted(dask_worker.periodic_callbacks))
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("dask")
+def test_the_local_clusters_workers_run_with_a_quiet_event_loop():
+    from distributed import Client
+
+    import absmc.montecarlo as montecarlo
+
+    cluster = montecarlo._local_cluster()
+    try:
+        with Client(cluster) as client:
+            cluster.scale(1)
+            client.wait_for_workers(1, timeout=60)
+            ((settings, callbacks),) = client.run(_worker_settings).values()
+    finally:
+        cluster.close()
+    assert settings == montecarlo.LOCAL_WORKER_CONFIG
+    assert "profile" not in callbacks and "heartbeat" in callbacks
