@@ -91,3 +91,37 @@ def test_a_non_finite_time_only_term_names_its_time_and_joint():
     assert info.value.joint == "j2"
     assert info.value.time == pytest.approx(0.5005, abs=1e-3)
     assert "not finite" in str(info.value)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: SmoothRandomDisturbance(3, 4),
+    lambda: SinusoidDisturbance([2.0, 1.0, 0.5], [1.0, 2.0, 7.0], [0.1, 0.2, 0.3]),
+    lambda: SinusoidDisturbance(2.0, 3.0),
+])
+def test_sines_on_the_grid_are_the_direct_values_whatever_the_block(make):
+    d = make()
+    h, substeps = 1e-3, 3
+    hs = h / substeps
+    offsets = ((np.arange(substeps) * hs)[:, None] + np.array([0.0, 0.5 * hs, hs])).ravel()
+    grid = d.sample_grid(h, 0, 700, offsets, 3)
+    times = (h * np.arange(700))[:, None] + offsets[None, :]
+    direct = d.sample(times.ravel(), 3).reshape(grid.shape)
+    np.testing.assert_allclose(grid, direct, rtol=0, atol=1e-13)
+    assert not np.array_equal(grid, direct)  # computed another way, not copied
+    # a value depends on its time alone: the same from any first index and length
+    np.testing.assert_array_equal(d.sample_grid(h, 123, 77, offsets, 3), grid[123:200])
+
+
+def test_a_whole_run_ahead_is_the_periods_blocks():
+    d = paper_disturbance(seed=3, nv=3)
+    forcing = Forcing(d, 1e-3, 2, NAMES)  # length unknown: blocks of BLOCK periods
+    periods = 2 * BLOCK + 5
+    at, mean = forcing.run_ahead(periods)
+    assert at.shape == (periods + 1, 3) and mean.shape == (periods, 2, 3)
+    for k in (0, BLOCK - 1, BLOCK, 2 * BLOCK + 4):
+        block = forcing.period(k)
+        np.testing.assert_array_equal(at[k], block[0, 0])
+        np.testing.assert_array_equal(mean[k], forcing.substep_mean(block))
+    np.testing.assert_array_equal(at[periods], forcing.period(periods)[0, 0])
+    still = Forcing(ViscousFriction(1.0), 1e-3, 2, NAMES).run_ahead(4)
+    assert not np.any(still[0]) and not np.any(still[1])  # no time-only term: zeros
