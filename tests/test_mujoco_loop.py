@@ -225,3 +225,31 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
 class _StateTerm(absmc.Disturbance):
     def __call__(self, t, q, v):
         return 0.1 * np.sin(q[:len(v)])
+
+
+def test_the_loop_refuses_buffers_it_would_write_past(robots):
+    robot = robots["ur5"]
+    plant = MujocoPlant.from_robot(robot, 1e-3, substeps=2)
+    ctrl = absmc.NDOABSMC(robot)
+    q0, v0 = robot.q_home, np.zeros(robot.nv)
+    ctrl.reset(q0, v0)
+    plant.reset(q0, v0)
+    rows = 11
+    rec = {name: np.zeros((rows, robot.nq if name in ("q", "q_ref") else robot.nv))
+           for name in ("q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat", "q_ref",
+                        "v_ref", "a_ref")}
+    loop = mujoco_loop.CompiledPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
+    assert loop.run(0, 10, False)[0] == 10  # as built, it runs
+    buffers = list(loop._buffers)
+    args = (ctrl._run.native_step, mujoco_loop.mujoco_functions(), plant.model, plant.data,
+            (plant.model._address, plant.data._address))
+    sizes = (rows, 2, True, False, 0, 0)
+    for name, bad in (("dof", np.array([0, 1, 2, 3, 4, 99])),  # past qvel
+                      ("rec_tau", np.zeros((rows - 1, robot.nv))),  # a row short
+                      ("warnings", np.zeros(3))):  # not int32
+        tampered = list(buffers)
+        tampered[mujoco_loop.BUFFERS.index(name)] = bad
+        with pytest.raises(ValueError, match="MujocoLoop"):
+            bridge._native.MujocoLoop(*args, tuple(tampered), sizes, 1e3)
+    with pytest.raises(ValueError, match="periods"):
+        loop.run(5, 11, False)  # past the records
