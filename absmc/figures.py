@@ -64,9 +64,15 @@ def import_in_background() -> threading.Thread:
     The import takes about a second; a command that first waits on something else (absmc
     paper's first run waits for numba compiling in another process) gets it for free.
     """
+    global _importing
     thread = threading.Thread(target=pyplot, name="absmc-import-matplotlib", daemon=True)
     thread.start()
+    _importing = thread
     return thread
+
+
+#: The thread of :func:`import_in_background`, if one was started.
+_importing: threading.Thread | None = None
 
 
 def _label(name: str) -> str:
@@ -195,9 +201,11 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
 
     matplotlib draws on one core, and a command's figures are independent: on Linux the
     later half of them is drawn in a forked process while this one draws the first half
-    (the paper's four took about 2.5 s one after the other). Elsewhere, with one figure,
-    or when the forked process fails in any way, this process draws them all; each file
-    appears whole or not at all (:func:`absmc.output.write_atomically`).
+    (the paper's four took about 2.5 s one after the other). Only a process with no other
+    thread forks (a thread holding a lock at the fork would leave it held in the child);
+    elsewhere, with one figure, or when the forked process fails in any way or takes longer
+    than :data:`FORKED_TIMEOUT_S`, this process draws them all; each file appears whole or
+    not at all (:func:`absmc.output.write_atomically`).
 
     Returns:
         {name: path}, in the order of ``jobs``.
@@ -229,11 +237,18 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
             child.join()
         raise
     if child is not None:
-        child.join()
+        child.join(FORKED_TIMEOUT_S)
+        if child.exitcode is None:  # stuck: it is not waited for any longer
+            child.kill()
+            child.join()
         if child.exitcode != 0:  # draw them here: a real error then says what it is
             for name in there:
                 write_atomically(*jobs[name])
     return {name: jobs[name][0] for name in names}
+
+
+#: Longest wait [s] for the forked half of :func:`write_figures` before drawing it here.
+FORKED_TIMEOUT_S = 120.0
 
 
 #: The signals that stop an absmc command (absmc.cli): blocked while a process forks.
@@ -259,7 +274,9 @@ def _draw_forked(jobs):
     import multiprocessing
     import sys
 
-    if not sys.platform.startswith("linux"):
+    if _importing is not None:  # matplotlib's import in the background ends first
+        _importing.join()
+    if not sys.platform.startswith("linux") or threading.active_count() > 1:
         return None
     from absmc.output import write_atomically
 

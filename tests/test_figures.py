@@ -146,33 +146,61 @@ def test_title_clears_the_top_panels(nv):
 
 
 def _jobs(results, folder, fail_in_child_of=None):
-    """The paper's four figures as write_figures jobs; optionally failing in a forked child."""
+    """The paper's four figures as write_figures jobs; each notes the pid that drew it.
+
+    With ``fail_in_child_of`` (a pid), drawing fails in any other process.
+    """
     import os
 
-    def guarded(draw):
+    def guarded(name, draw):
         def write(path):
             if fail_in_child_of is not None and os.getpid() != fail_in_child_of:
                 raise RuntimeError("the forked process fails")
             draw(path)
+            (folder / f"{name}.pid").write_text(str(os.getpid()))
         return write
     draws = {"tracking.png": lambda p: figures.tracking_figure(results, p),
              "torques.png": lambda p: figures.torque_figure(results, p),
              "observer.png": lambda p: figures.observer_figure(results["ndo_absmc"], p),
              "errors.png": lambda p: figures.error_figure(results, np.full(2, 0.01), p)}
-    return {name: (folder / name, guarded(draw)) for name, draw in draws.items()}
+    return {name: (folder / name, guarded(name, draw)) for name, draw in draws.items()}
 
 
 def test_figures_drawn_two_at_a_time_are_the_ones_drawn_in_a_row(tmp_path):
     import os
+    import threading
 
     results = {c: fake_result(c, 2, seed) for seed, c in enumerate(CONTROLLERS)}
     (tmp_path / "row").mkdir()
     for path, draw in _jobs(results, tmp_path / "row").values():
         draw(path)
+    alone = threading.active_count() == 1  # else it must not fork
     for case, fail in (("forked", None), ("child_fails", os.getpid())):
-        (tmp_path / case).mkdir()
-        paths = figures.write_figures(_jobs(results, tmp_path / case, fail))
+        folder = tmp_path / case
+        folder.mkdir()
+        paths = figures.write_figures(_jobs(results, folder, fail))
         assert list(paths) == ["tracking.png", "torques.png", "observer.png", "errors.png"]
         for name, path in paths.items():  # a failed child's half drawn again here
             assert path.read_bytes() == (tmp_path / "row" / name).read_bytes(), (case, name)
-        assert sorted(p.name for p in (tmp_path / case).iterdir()) == sorted(paths)
+        drawn_by = [int((folder / f"{name}.pid").read_text()) for name in paths]
+        here = [pid == os.getpid() for pid in drawn_by]
+        expected = [True, True, not alone, not alone] if case == "forked" else [True] * 4
+        assert here == expected, (case, drawn_by)
+        assert sorted(p.name for p in folder.iterdir() if p.suffix == ".png") == sorted(paths)
+        assert not [p for p in folder.iterdir() if p.name.startswith(".")]  # no temp files
+
+
+def test_a_process_with_threads_draws_its_figures_itself(tmp_path):
+    import os
+    import threading
+
+    results = {c: fake_result(c, 2, seed) for seed, c in enumerate(CONTROLLERS)}
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        figures.write_figures(_jobs(results, tmp_path))
+    finally:
+        stop.set()
+        other.join()
+    assert {int(p.read_text()) for p in tmp_path.glob("*.pid")} == {os.getpid()}
