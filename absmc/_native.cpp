@@ -114,6 +114,21 @@ enum JointKind {
   PX, PY, PZ, PRISMATIC_UNALIGNED, N_KINDS
 };
 
+// Whether ``view`` holds native-order items of type ``code``: 'd' float64, 'q' int64 ('l' or
+// 'q' on a 64-bit platform), 'i' int32.
+bool holds(const Py_buffer& view, char code) {
+  const char* f = view.format;
+  if (f == nullptr) return false;
+  if (f[0] == '<' || f[0] == '=' || f[0] == '@') ++f;
+  if (f[0] == 0 || f[1] != 0) return false;
+  switch (code) {
+    case 'd': return f[0] == 'd' && view.itemsize == 8;
+    case 'q': return (f[0] == 'l' || f[0] == 'q') && view.itemsize == 8;
+    case 'i': return f[0] == 'i' && view.itemsize == 4;
+    default: return false;
+  }
+}
+
 // A Python buffer of float64 (or int64) values, C-contiguous, released on scope exit.
 class Buffer {
  public:
@@ -139,11 +154,7 @@ class Buffer {
 
  private:
   bool check(Py_ssize_t n, char code) {
-    const char* f = view_.format;
-    if (f != nullptr && (f[0] == '<' || f[0] == '=' || f[0] == '@')) ++f;
-    bool is_long = code == 'q' && f != nullptr && (f[0] == 'l' || f[0] == 'q') && f[1] == 0;
-    bool ok = view_.itemsize == 8 && view_.len == n * 8 && f != nullptr &&
-              ((code == 'd' && f[0] == 'd' && f[1] == 0) || is_long);
+    const bool ok = holds(view_, code) && view_.len == n * 8;
     if (!ok) release();
     return ok;
   }
@@ -353,7 +364,7 @@ void step_dealloc(StepObject* self) {
 bool take_writable(PyObject* obj, Py_buffer* view, const char* what) {
   if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
     return false;
-  if (view->itemsize != 8 || view->format == nullptr || std::string(view->format).back() != 'd') {
+  if (!holds(*view, 'd')) {
     PyBuffer_Release(view);
     PyErr_Format(PyExc_ValueError, "absmc._native.Step: %s must hold float64 values", what);
     return false;
@@ -847,15 +858,8 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
     if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
       return -1;  // loop_dealloc releases what was taken
     (*self->held)[k] = true;
-    const char* f = view.format;
-    if (f != nullptr && (f[0] == '<' || f[0] == '=' || f[0] == '@')) ++f;
-    const bool is_int = k == L_WARNINGS;
-    const bool is_long = k >= L_PLAIN_Q && k <= L_BAD_STATE;
-    const bool ok = f != nullptr && f[1] == 0 &&
-                    (is_int ? (f[0] == 'i' && view.itemsize == 4)
-                            : is_long ? ((f[0] == 'l' || f[0] == 'q') && view.itemsize == 8)
-                                      : (f[0] == 'd' && view.itemsize == 8));
-    if (!ok) {
+    const char code = k == L_WARNINGS ? 'i' : (k >= L_PLAIN_Q && k <= L_BAD_STATE ? 'q' : 'd');
+    if (!holds(view, code)) {
       PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d has the wrong type",
                    k);
       return -1;

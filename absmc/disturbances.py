@@ -123,8 +123,8 @@ def sines_on_grid(amplitudes, omegas, phases, step: float, k0: int, n: int,
     offset in it). By angle addition, sin(ω t + φ) = Im(e^{i(ω t_a + φ)} e^{iω(t − t_a)}) with
     t_a = GRID_ANCHOR·⌊k / GRID_ANCHOR⌋·step the anchor below k: one phasor per anchor and
     one per distance from it, their products summed over the terms. Equal to the direct
-    evaluation to a few units in the last place of a, for a hundredth of its sines; the
-    anchors are fixed in time, so a value does not depend on k0 or n.
+    evaluation to about 1e-14 of a (tests/test_forcing.py), for a hundredth of its sines;
+    the anchors are fixed in time, so a value does not depend on k0 or n.
 
     Args:
         amplitudes: a (terms, nv) [N·m], or a scalar or (nv,) for one term.

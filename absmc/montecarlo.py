@@ -400,13 +400,12 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
     futures = client.map(_trial_on_worker, [config] * config.trials, range(config.trials),
                          [sweep] * config.trials, pure=False)
     trial_of = {f.key: i for i, f in enumerate(futures)}
-    pending = {f.key: f for f in futures}
     finished = queue.SimpleQueue()  # each future once, as it ends (done, erred, cancelled)
     for future in futures:
         future.add_done_callback(finished.put)
     rows, done_count = [], 0
     idle_since = None
-    while pending:
+    while done_count < config.trials:
         lost = f"lost the Dask scheduler {scheduler} ({done_count} of {config.trials} trials done)"
         try:
             future = finished.get(timeout=POLL_S)
@@ -417,7 +416,6 @@ def _gather(client, config: MonteCarloConfig, progress, no_worker_timeout: float
                 raise ClusterError(lost)
             rows.extend(_rows(future, trial_of[future.key], scheduler))
             future.release()
-            del pending[future.key]
             done_count += 1
             if progress is not None:
                 progress("trials", done_count / config.trials)

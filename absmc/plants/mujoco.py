@@ -482,10 +482,7 @@ class MujocoPlant(RobotPlant):
         # whether qfrc_applied stays τ over the period (d is friction at most)
         self._held = forcing is None or (not forcing.timed and forcing.state is None)
         model.dof_damping[self._dof_at] = damping
-        try:
-            mj.mj_forward(model, data)
-        except mj.FatalError as exc:
-            raise PlantError(0.0, f"MuJoCo: {_first_line(exc)}") from None
+        self._mujoco(mj.mj_forward, 0.0)
         self._q, self._v = q0.copy(), v0.copy()
         self._k = 0
         self._d = None
@@ -556,11 +553,19 @@ class MujocoPlant(RobotPlant):
             self._mj_steps(1)
 
     def _mj_steps(self, n: int) -> None:
-        """``n`` MuJoCo steps; an error of MuJoCo's own (mju_error) as a PlantError."""
+        """``n`` MuJoCo steps in the present period."""
+        self._mujoco(self._mj.mj_step, self.dt * self._k, n)
+
+    def _mujoco(self, function, t: float, *args) -> None:
+        """MuJoCo's ``function`` on this model and data (and ``args``).
+
+        Raises:
+            PlantError: MuJoCo's own error (mju_error), at time ``t`` [s].
+        """
         try:
-            self._mj.mj_step(self.model, self.data, n)
+            function(self.model, self.data, *args)
         except self._mj.FatalError as exc:
-            raise PlantError(self.dt * self._k, f"MuJoCo: {_first_line(exc)}") from None
+            raise PlantError(t, f"MuJoCo: {_first_line(exc)}") from None
 
     def _read_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """MuJoCo's (qpos, qvel) into the controller's (q, q̇) buffers."""
