@@ -24,6 +24,7 @@ from absmc.disturbances import (
 )
 from absmc.errors import (
     AbsmcError,
+    ConcurrentCallError,
     ConfigurationError,
     ControllerStateError,
     DivergenceError,
@@ -58,6 +59,7 @@ __all__ = [
     "SMC",
     "AbsmcError",
     "AdaptiveBacksteppingSMC",
+    "ConcurrentCallError",
     "ConfigurationError",
     "ConstantDisturbance",
     "Controller",

@@ -66,7 +66,15 @@ class ConfigurationError(AbsmcError, ValueError):
 
 
 class ControllerStateError(AbsmcError, RuntimeError):
-    """A controller is used before :meth:`reset`."""
+    """A controller is used before :meth:`reset`, or from two calls at once."""
+
+
+class ConcurrentCallError(ControllerStateError):
+    """A controller was called while a call of it was still running.
+
+    From another thread, or from inside its own law: a controller's state advances one
+    period per call, so two calls at once would corrupt it. Use one controller per thread.
+    """
 
 
 class DivergenceError(AbsmcError, RuntimeError):

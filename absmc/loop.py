@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 
-from absmc.errors import ConfigurationError
+from absmc.errors import ConfigurationError, NonFiniteError
 
 if TYPE_CHECKING:
     from absmc.controllers.base import Controller
@@ -68,6 +68,10 @@ class RobotInterface(Protocol):
     - ``tau_applied``: the torque (nv,) [N·m] the actuators really applied over the last
       period (after their own limits); the controller's observer then books it instead of
       the commanded τ.
+    - ``tau_measured``: the torque (nv,) [N·m] the drives exert now, as measured (a
+      joint-torque sensor's reading); read once, before the first period, an absmc
+      controller's safety layer starts its rate limit from it (bumpless start,
+      docs/design.md §8.5). Without it, from the model's C q̇ + G at the first measurement.
     - ``realtime``: ``False`` to run the periods back to back instead of at wall-clock rate.
     - ``dt``: the interface's own period [s]; it must equal the loop's.
     """
@@ -99,10 +103,19 @@ class SimulatedInterface:
 
     Raises:
         ShapeError, NonFiniteError: q0 or q̇0 is not a finite vector of its size.
+        ConfigurationError: ``plant`` is not an :class:`absmc.plants.Plant`.
     """
 
     def __init__(self, plant: Plant, q0, v0=None, *, periods: int | None = None,
                  realtime: bool = True):
+        from absmc.plants.base import Plant
+
+        if not isinstance(plant, Plant):
+            raise ConfigurationError(
+                f"plant = {type(plant).__name__} object: a SimulatedInterface runs an "
+                "absmc.plants.Plant (a subclass providing dt, nq, nv, effort_limit, "
+                "reset(q0, v0, periods=), advance(tau), q, v and tau_applied; "
+                "absmc.plants.PinocchioPlant(robot, dt) for an absmc.Robot)")
         v0 = np.zeros(plant.nv) if v0 is None else v0
         plant.reset(q0, v0, periods=periods)
         plant.advance(np.zeros(plant.nv))
@@ -111,6 +124,7 @@ class SimulatedInterface:
         self.plant = plant
         self.dt = plant.dt
         self.realtime = bool(realtime)
+        self._written = False
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the plant's q (nq,) and q̇ (nv,) now."""
@@ -122,6 +136,7 @@ class SimulatedInterface:
         Raises:
             DivergenceError: The plant's state became non-finite or left its bounds.
         """
+        self._written = True
         self.plant.advance(tau)
 
     @property
@@ -129,15 +144,28 @@ class SimulatedInterface:
         """The torque the plant applied over the last period (nv,) [N·m], after its limits."""
         return self.plant.tau_applied
 
+    @property
+    def tau_measured(self) -> np.ndarray | None:
+        """The torque (nv,) [N·m] the drives exert now: the last applied, or the held one.
+
+        Before the first write, the torque that holds the plant's start state
+        (:meth:`~absmc.plants.Plant.holding_torque`).
+        """
+        return self.plant.tau_applied if self._written else self.plant.holding_torque()
+
 
 class LoopFault(NamedTuple):
     """Why the loop stopped early: a :class:`absmc.safety.SafetyFault`'s fields, and a count.
 
     Attributes:
-        time: Loop time t = k·h [s] of the period that tripped the fault.
+        time: Loop time t = k·h [s] of the period that tripped the fault (a controller's
+            fault: its :attr:`SafetyFault.time`, the same).
         joint: The joint concerned: ``None``, a timing fault concerns none.
-        cause: ``"late"``: ``count`` periods in a row ended after their deadline.
-        count: Consecutive late periods when the loop stopped (its ``late_limit``).
+        cause: ``"late"``: ``count`` periods in a row ended after their deadline; else the
+            cause of the controller's own fault (:data:`absmc.safety.FAULT_CAUSES`), after
+            which the loop stops too.
+        count: Consecutive late periods when the loop stopped (its ``late_limit`` for a
+            ``"late"`` fault).
     """
 
     time: float
@@ -146,7 +174,10 @@ class LoopFault(NamedTuple):
     count: int
 
     def __str__(self) -> str:
-        return f"{self.count} late periods in a row, the last at t = {self.time:.6g} s"
+        if self.cause == "late":
+            return f"{self.count} late periods in a row, the last at t = {self.time:.6g} s"
+        joint = "" if self.joint is None else f", joint {self.joint!r}"
+        return f"the controller's safety fault at t = {self.time:.6g} s{joint}: {self.cause}"
 
 
 class Percentiles(NamedTuple):
@@ -228,7 +259,10 @@ def run_loop(
     sleeps until ``spin`` before the next start and spins on ``clock`` for the rest. A
     period whose work (``on_period`` included) ends after t0 + (k+1)·h is late; the next
     one then starts at once, and the grid is kept: deadlines are absolute, so a loop that
-    falls behind catches up rather than drifts.
+    falls behind catches up rather than drifts. A controller that reports a fault (its
+    ``fault`` attribute, :attr:`CompiledController.fault`, is not ``None``) ends the loop
+    after that period's write, as ``late_limit`` late periods in a row do; the report's
+    ``fault`` says which, when and why.
 
     Args:
         controller: A :class:`~absmc.controllers.Controller` (``reset(q0, v0)``,
@@ -236,7 +270,7 @@ def run_loop(
         reference: ``reference(t) -> (q_d, q̇_d, q̈_d)``, t in [s] from the first period.
         interface: The robot: ``read()``, ``write(tau)``, optionally ``close()``,
             ``tau_applied``, ``realtime`` and ``dt`` (:class:`RobotInterface`).
-        duration: Run length [s].
+        duration: Run length [s], at most :data:`MAX_LOOP_PERIODS` periods.
         late_limit: Late periods in a row that stop the loop with a fault (≥ 1).
         period: h [s]; the controller's ``dt`` by default, and it must equal it.
         on_period: Called after each write, e.g. to record; its time counts in the period's
@@ -249,86 +283,242 @@ def run_loop(
         The report: periods, late counts, jitter and compute percentiles, the fault.
 
     Raises:
-        ConfigurationError: Period, duration, ``late_limit`` or ``spin`` not valid, or the
-            interface's ``dt`` differs from the period.
+        ConfigurationError: Period, duration, ``late_limit`` or ``spin`` not valid, the
+            interface's ``dt`` differs from the period, or the controller or the interface
+            lacks a method the loop calls.
+        ShapeError, NonFiniteError: A controller that is not an absmc
+            :class:`~absmc.controllers.Controller` returned a τ that is not a finite vector
+            of the measured q̇'s size (it is not written).
         KeyboardInterrupt: Re-raised after the interface is closed.
 
     Any exception of the controller or the interface (an
     :class:`~absmc.errors.AbsmcError` such as a ``DivergenceError``) ends the loop and
-    propagates; the interface's ``close()`` is called on every exit.
+    propagates; the interface's ``close()`` is called on every exit. When ``close()`` itself
+    raises after such an exception, the first one propagates, noted with the second (its
+    ``__context__``); after a normal end, the error of ``close()`` propagates.
     """
+    h, n = _checked_options(controller, reference, interface, duration, late_limit, period,
+                            on_period, spin)
+    paced = bool(getattr(interface, "realtime", True))
+    record = _Timings()
+    try:
+        periods, late, worst, fault = _periods(controller, reference, interface, h, n, paced,
+                                               late_limit, on_period, spin, clock, sleep,
+                                               record)
+    except BaseException as first:
+        _close(interface, first)
+        raise
+    try:
+        _close(interface, None)
+    except BaseException as error:
+        if fault is not None:
+            error.add_note(f"the loop had stopped on a fault: {fault}")
+        raise
+    jitter, compute = record.percentiles(periods)
+    return LoopReport(period=h, periods=periods, late=late, max_consecutive_late=worst,
+                      jitter=jitter, compute=compute, fault=fault, paced=paced)
+
+
+def _periods(controller, reference, interface, h: float, n: int, paced: bool,
+             late_limit: int, on_period, spin: float, clock, sleep,
+             record: _Timings) -> tuple[int, int, int, LoopFault | None]:
+    """The loop of :func:`run_loop`: (periods run, late, most late in a row, the fault)."""
+    reports_applied = hasattr(interface, "tau_applied")
+    faults = hasattr(controller, "fault")
+    checked = _torque_check(controller)
+    late = in_a_row = worst = 0
+    q, v = interface.read()
+    q_d, v_d, a_d = reference(0.0)
+    from absmc.controllers.base import Controller
+
+    start = {"tau0": interface.tau_measured} if (
+        isinstance(controller, Controller) and hasattr(interface, "tau_measured")) else {}
+    controller.reset(q, v, **start)
+    controller(q, v, q_d, v_d, a_d)  # warm-up: a first call's one-off costs
+    controller.reset(q, v, **start)
+    t0 = clock()
+    for k in range(n):
+        i = k % _BLOCK
+        if i == 0:
+            jitter, compute = record.block()
+        scheduled = t0 + k * h
+        if paced:
+            _wait(scheduled, clock, sleep, spin)
+        start = clock()
+        if not paced:
+            scheduled = start
+        t = k * h
+        q, v = interface.read()
+        q_d, v_d, a_d = reference(t)
+        applied = interface.tau_applied if reports_applied and k else None
+        tau = controller(q, v, q_d, v_d, a_d, tau_applied=applied)
+        if checked is not None:
+            tau = checked(tau, v)
+        interface.write(tau)
+        end = clock()
+        if on_period is not None:
+            on_period(k, t, q, v, tau)
+            done = clock()
+        else:
+            done = end
+        jitter[i], compute[i] = start - scheduled, end - start
+        if done > scheduled + h:
+            late += 1
+            in_a_row += 1
+            worst = max(worst, in_a_row)
+            if in_a_row >= late_limit:
+                return k + 1, late, worst, LoopFault(t, None, "late", in_a_row)
+        else:
+            in_a_row = 0
+        if faults and controller.fault is not None:
+            return k + 1, late, worst, _controller_fault(controller.fault, t, in_a_row)
+    return n, late, worst, None
+
+
+#: The most periods one :func:`run_loop` runs: its timing record (start jitter and compute
+#: time, 16 bytes a period) takes at most 1 GiB; 18.6 h at 1 kHz. Run a longer one in parts.
+MAX_LOOP_PERIODS = 2**26
+#: Periods per block of the timing record: a block is allocated when the loop reaches it.
+_BLOCK = 2**16
+
+
+class _Timings:
+    """Each period's start jitter and compute time [s], in blocks allocated as it runs."""
+
+    def __init__(self):
+        self.jitter: list[np.ndarray] = []
+        self.compute: list[np.ndarray] = []
+
+    def block(self) -> tuple[np.ndarray, np.ndarray]:
+        """Room for the next :data:`_BLOCK` periods: (jitter, compute) [s]."""
+        self.jitter.append(np.empty(_BLOCK))
+        self.compute.append(np.empty(_BLOCK))
+        return self.jitter[-1], self.compute[-1]
+
+    def percentiles(self, periods: int) -> tuple[Percentiles, Percentiles]:
+        """The jitter and compute percentiles [µs] of the first ``periods`` periods."""
+        out = []
+        for blocks in (self.jitter, self.compute):
+            out.append(Percentiles.of(np.concatenate(blocks)[:periods]))
+            blocks.clear()
+        return out[0], out[1]
+
+
+def _checked_options(controller, reference, interface, duration, late_limit, period,
+                     on_period, spin) -> tuple[float, int]:
+    """The loop period h [s] and the number of periods, or a ConfigurationError."""
+    _check_parts(controller, reference, interface, on_period)
     h = _period(controller, interface, period)
-    if not (math.isfinite(duration) and duration >= h):
+    if not (_is_real(duration) and math.isfinite(duration) and duration >= h):
         raise ConfigurationError(f"duration = {duration!r} must be finite and at least one "
                                  f"period ({h:g} s)")
     if isinstance(late_limit, bool) or not isinstance(late_limit, int) or late_limit < 1:
         raise ConfigurationError(f"late_limit = {late_limit!r} must be a whole number ≥ 1")
-    if not (math.isfinite(spin) and spin >= 0):
+    if not (_is_real(spin) and math.isfinite(spin) and spin >= 0):
         raise ConfigurationError(f"spin = {spin!r} must be a finite number ≥ 0 [s]")
     n = round(duration / h)
-    paced = bool(getattr(interface, "realtime", True))
-    reports_applied = hasattr(interface, "tau_applied")
-    jitter, compute = np.zeros(n), np.zeros(n)
-    late = in_a_row = worst = 0
-    fault = None
-    try:
-        q, v = interface.read()
-        q_d, v_d, a_d = reference(0.0)
-        controller.reset(q, v)
-        controller(q, v, q_d, v_d, a_d)  # warm-up: a first call's one-off costs
-        controller.reset(q, v)
-        t0 = clock()
-        for k in range(n):
-            scheduled = t0 + k * h
-            if paced:
-                _wait(scheduled, clock, sleep, spin)
-            start = clock()
-            if not paced:
-                scheduled = start
-            t = k * h
-            q, v = interface.read()
-            q_d, v_d, a_d = reference(t)
-            applied = interface.tau_applied if reports_applied and k else None
-            tau = controller(q, v, q_d, v_d, a_d, tau_applied=applied)
-            interface.write(tau)
-            end = clock()
-            if on_period is not None:
-                on_period(k, t, q, v, tau)
-                done = clock()
-            else:
-                done = end
-            jitter[k], compute[k] = start - scheduled, end - start
-            if done > scheduled + h:
-                late += 1
-                in_a_row += 1
-                worst = max(worst, in_a_row)
-                if in_a_row >= late_limit:
-                    fault = LoopFault(time=t, joint=None, cause="late", count=in_a_row)
-                    break
-            else:
-                in_a_row = 0
-    finally:
-        close = getattr(interface, "close", None)
-        if close is not None:
-            close()
-    periods = k + 1
-    return LoopReport(period=h, periods=periods, late=late, max_consecutive_late=worst,
-                      jitter=Percentiles.of(jitter[:periods]),
-                      compute=Percentiles.of(compute[:periods]), fault=fault, paced=paced)
+    if n > MAX_LOOP_PERIODS:
+        raise ConfigurationError(
+            f"duration = {duration:g} s is {n:.3g} periods of {h:g} s: one run_loop runs at "
+            f"most {MAX_LOOP_PERIODS:.3g} ({MAX_LOOP_PERIODS * h / 3600:.3g} h at this rate; "
+            "its timing record takes 16 bytes a period); run it in parts")
+    return h, n
+
+
+def _check_parts(controller, reference, interface, on_period) -> None:
+    """A ConfigurationError when an argument lacks what the loop calls on it."""
+    lacks = [f"interface.{name}()" for name in ("read", "write")
+             if not callable(getattr(interface, name, None))]
+    close = getattr(interface, "close", None)
+    if close is not None and not callable(close):
+        lacks.append("a callable interface.close (or none)")
+    if not (callable(controller) and callable(getattr(controller, "reset", None))):
+        lacks.append("controller.reset(q0, v0) and controller(q, v, q_d, v_d, a_d, "
+                     "tau_applied=None) -> τ")
+    if not callable(reference):
+        lacks.append("reference(t) -> (q_d, q̇_d, q̈_d)")
+    if on_period is not None and not callable(on_period):
+        lacks.append("on_period(k, t, q, q̇, τ) (or None)")
+    if lacks:
+        raise ConfigurationError(
+            f"run_loop needs {'; '.join(lacks)} (absmc.loop.RobotInterface, absmc.Controller); "
+            f"got controller {type(controller).__name__}, interface {type(interface).__name__}")
+
+
+def _is_real(value) -> bool:
+    """Whether ``value`` is a real number (not a bool, not a string)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+
+
+def same_period(a: float, b: float) -> bool:
+    """Whether two periods [s] are one: equal to round-off (relative 1e-9; 0.1 · 0.003)."""
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)
 
 
 def _period(controller, interface, period: float | None) -> float:
     """The loop period h [s]: ``period`` or the controller's dt, checked against both."""
     dt = getattr(controller, "dt", None)
     h = dt if period is None else period
-    if h is None or not (math.isfinite(h) and h > 0):
+    if h is None or not (_is_real(h) and math.isfinite(h) and h > 0):
         raise ConfigurationError(f"loop period = {h!r} must be a finite number > 0 [s] "
                                  "(give period= for a controller without dt)")
     for owner, value in (("controller", dt), ("interface", getattr(interface, "dt", None))):
-        if value is not None and value != h:
-            raise ConfigurationError(f"the {owner}'s dt = {value:g} s differs from the loop "
-                                     f"period {h:g} s")
+        if value is not None and not (_is_real(value) and same_period(value, h)):
+            raise ConfigurationError(f"the {owner}'s dt = {value!r} s differs from the loop "
+                                     f"period {h!r} s")
     return float(h)
+
+
+def _controller_fault(fault, t: float, in_a_row: int) -> LoopFault:
+    """The loop's fault for a controller's ``fault`` (a SafetyFault) seen at ``t`` [s]."""
+    return LoopFault(time=float(getattr(fault, "time", t)), joint=getattr(fault, "joint", None),
+                     cause=str(getattr(fault, "cause", fault)), count=in_a_row)
+
+
+def _torque_check(controller) -> Callable | None:
+    """``check(tau, v) -> τ`` for a controller absmc does not vouch for, else ``None``.
+
+    An absmc :class:`~absmc.controllers.Controller` returns a finite (nv,) float vector or
+    raises; another object's τ is checked before it is written: a real vector of q̇'s
+    size (ShapeError), finite (NonFiniteError).
+    """
+    from absmc.controllers.base import CompiledController, Controller, checked_torque
+
+    if type(controller).__call__ in (Controller.__call__, CompiledController.__call__):
+        return None
+
+    def check(tau, v) -> np.ndarray:
+        tau = checked_torque(tau, np.size(v), controller, "()")
+        if not np.all(np.isfinite(tau)):
+            i = int(np.flatnonzero(~np.isfinite(tau))[0])
+            raise NonFiniteError(f"{type(controller).__name__}() returned τ[{i}] = {tau[i]}: "
+                                 "not written; a torque must be finite")
+        return tau
+    return check
+
+
+def _close(interface, first: BaseException | None) -> None:
+    """Call ``interface.close()`` (when it has one) as the loop ends.
+
+    Args:
+        interface: The robot.
+        first: The exception that ended the loop, or ``None``. An error of ``close()`` then
+            does not replace it: ``first`` gets a note naming it and, unless it has one
+            already, it as its ``__context__``; the caller re-raises ``first``. Without
+            ``first``, the error of ``close()`` propagates.
+    """
+    close = getattr(interface, "close", None)
+    if close is None:
+        return
+    try:
+        close()
+    except BaseException as second:
+        if first is None:
+            raise
+        first.add_note(f"then interface.close() raised {type(second).__name__}: {second}")
+        if first.__context__ is None:
+            first.__context__ = second
 
 
 def _wait(deadline: float, clock: Callable[[], float], sleep: Callable[[float], None],

@@ -4,7 +4,8 @@ One value object, :class:`Safety`, configures every part; each part is optional:
 
 - effort saturation at the URDF's (or given) limits;
 - a per-joint torque-rate limit [N·m/s] (libfranka, for one, stops the robot above
-  1000 N·m/s), applied from the second torque after reset on;
+  1000 N·m/s), from the first period after reset on: the rate limit starts from the torque
+  the arm holds (``reset(q0, v0, tau0=…)``, else the model's C q̇ + G), a bumpless start;
 - a position guard: inside ``position_margin`` of a URDF limit and moving toward it, the
   joint gets G − K_d q̇ (gravity compensation and damping: it is braked); past the limit,
   a fault;
@@ -12,11 +13,13 @@ One value object, :class:`Safety`, configures every part; each part is optional:
 - a measurement that is not finite (or makes the law overflow) holds the last torque sent
   for ``hold_periods`` periods, then faults.
 
-In the fault state the controller sends G − K_d q̇ within the effort limits (G at the last
-good measurement when the measurement is not finite) until :meth:`Controller.reset`; the
-fault is recorded as a :class:`SafetyFault`. The layer runs inside the compiled step
-(:mod:`absmc.compiled.kernels`), so what it costs is a few comparisons per joint, and the
-observer takes the torque that was sent, not the law's.
+In the fault state the controller moves τ toward G − K_d q̇ within the effort limits (G at
+the last good measurement when the measurement is not finite), at the rate limit, until
+:meth:`Controller.reset`; the fault is recorded as a :class:`SafetyFault`. The layer runs
+inside the compiled step (:mod:`absmc.compiled.kernels`), so what it costs is a few
+comparisons per joint; the observer takes the torque that was sent, not the law's, and the
+adaptive law integrates only the part of s the law caused (the hedge ξ: no wind-up,
+docs/design.md §8.5).
 """
 
 from __future__ import annotations
@@ -104,7 +107,8 @@ class Safety:
         """The per-joint arrays of the compiled layer for ``robot`` at period ``dt`` [s].
 
         Raises:
-            ConfigurationError: A per-joint value has another length than nv.
+            ConfigurationError: A per-joint value has another length than nv, or the
+                position margin leaves a joint no free range (2 × margin ≥ its range).
         """
         n = robot.nv
         inf = np.full(n, np.inf)
@@ -115,6 +119,7 @@ class Safety:
         lower, upper = -inf, inf.copy()
         if self.position_margin is not None and robot.is_vector_space:
             lower, upper = robot.lower_position_limit, robot.upper_position_limit
+            _check_margin(self.position_margin, lower, upper, robot.dof_joint_names)
         margin = np.full(n, 0.0 if self.position_margin is None else self.position_margin)
         if self.damping is None:
             damping = 10.0 * np.diag(robot.mass_matrix(robot.q_home))
@@ -122,6 +127,26 @@ class Safety:
             damping = _per_joint(self.damping, n, "damping")
         return {"effort": effort, "step": rate * dt, "lower": lower, "upper": upper,
                 "margin": margin, "vmax": vmax, "damping": damping}
+
+
+def _check_margin(margin: float, lower: np.ndarray, upper: np.ndarray,
+                  names: tuple[str, ...]) -> None:
+    """A ConfigurationError when the guard's margin [rad] covers a joint's whole range.
+
+    Inside ``margin`` of either limit, moving toward it, a joint is braked; with
+    2 × margin ≥ upper − lower it would be braked everywhere and never track.
+    """
+    if margin <= 0:
+        return
+    with np.errstate(over="ignore", invalid="ignore"):  # ±inf limits: no range to cover
+        covered = np.flatnonzero(2.0 * margin >= upper - lower)
+    if covered.size:
+        i = int(covered[0])
+        raise ConfigurationError(
+            f"safety position_margin = {margin:g} rad leaves joint {names[i]!r} no free "
+            f"range: its limits [{lower[i]:.4g}, {upper[i]:.4g}] are {upper[i] - lower[i]:.4g} "
+            f"rad apart and the guard brakes within {margin:g} rad of each; give a margin "
+            f"below half the range ({(upper[i] - lower[i]) / 2:.4g} rad)")
 
 
 def _choice(value, robots: np.ndarray, n: int, name: str) -> np.ndarray:

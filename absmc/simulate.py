@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from absmc.controllers.base import Controller
+from absmc.controllers.base import Controller, checked_torque
 from absmc.disturbances import Disturbance
 from absmc.errors import ConfigurationError, DivergenceError, NonFiniteTorqueError, ShapeError
+from absmc.loop import same_period
 from absmc.plants import PinocchioPlant, Plant
 from absmc.references import Reference
 from absmc.robot import Robot
@@ -154,7 +155,11 @@ def simulate(
     Raises:
         ConfigurationError: Inconsistent duration, period, substeps or plant options.
         DivergenceError: A state became non-finite or left the bound; names time and joint.
+        ShapeError: The controller returned no vector of nv real numbers.
     """
+    if not isinstance(controller, Controller):
+        raise ConfigurationError(f"controller = {type(controller).__name__} object: simulate "
+                                 "runs an absmc.Controller (a subclass implementing law())")
     h = controller.dt
     if not (np.isfinite(duration) and duration > 0):
         raise ConfigurationError(f"duration = {duration!r} must be a finite number > 0 [s]")
@@ -185,8 +190,8 @@ def simulate(
     if sensor is not None:
         sensor.check_run(duration, h)  # a delay the run is too short for
     stream = None if sensor is None or sensor.ideal else sensor.stream(model)
-    controller.reset(q, v)
     plant.reset(q, v, periods=n_steps)
+    controller.reset(q, v, tau0=plant.holding_torque())  # bumpless (docs/design.md §8.5)
     # d̂ and D̂ as buffers the controller updates in place, else read after each step
     live = controller.estimate_buffers()
     d_hat_buffer, D_hat_buffer = (None, None) if live is None else live
@@ -240,7 +245,7 @@ def simulate(
                 tau = controller(q, v, q_d, v_d, a_d)
         except NonFiniteTorqueError as exc:
             raise DivergenceError(t, exc.joint, "controller torque is not finite") from None
-        tau = np.asarray(tau, dtype=float)  # a user controller's τ may be of another type
+        tau = checked_torque(tau, model.nv, controller, "()")  # a user's may be of any type
         # τ·τ is finite whenever τ is (short of overflow, which the full check clears)
         if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):
             j = int(np.flatnonzero(~np.isfinite(tau))[0])
@@ -316,10 +321,16 @@ def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
            velocity_bound) -> tuple[Plant, bool]:
     """The run's plant, and whether it differs from the controller's model."""
     if isinstance(plant, Plant):
-        if plant.dt != controller.dt:
-            raise ConfigurationError(f"the plant advances {plant.dt} s per period but the "
-                                     f"controller's period is {controller.dt} s")
+        if not same_period(plant.dt, controller.dt):
+            raise ConfigurationError(f"the plant advances {plant.dt!r} s per period but the "
+                                     f"controller's period is {controller.dt!r} s")
         return plant, True
+    if plant is not None and not isinstance(plant, Robot):
+        raise ConfigurationError(
+            f"plant = {type(plant).__name__} object: give an absmc.Robot (simulated by a "
+            "PinocchioPlant), an absmc.plants.Plant (a subclass providing dt, nq, nv, "
+            "effort_limit, reset(q0, v0, periods=), advance(tau), q, v and tau_applied), or "
+            "None (a copy of the controller's model)")
     mismatch = plant is not None
     robot = controller.robot.copy() if plant is None else plant
     return PinocchioPlant(robot, controller.dt, disturbance=disturbance, substeps=substeps,

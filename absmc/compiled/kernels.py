@@ -32,6 +32,7 @@ import numpy as np
 
 from absmc.compiled.layout import (
     C1,
+    CS_ADAPT,
     CS_APPLIED,
     CS_DT,
     CS_HAS_TAU,
@@ -42,7 +43,6 @@ from absmc.compiled.layout import (
     CS_VECTOR_SPACE,
     D_HAT,
     D_NEW,
-    D_OLD,
     DELTA,
     DZ1,
     ETA,
@@ -85,7 +85,6 @@ from absmc.compiled.layout import (
     SS_FAULT,
     SS_FAULT_JOINT,
     SS_FAULT_SAMPLE,
-    SS_HAS_LAST,
     SS_HELD,
     SS_ON,
     SS_SIZE,
@@ -108,6 +107,7 @@ from absmc.compiled.layout import (
     TMP,
     W_ROWS,
     WM_MATS,
+    XI,
     Z1,
     S,
     U,
@@ -490,13 +490,22 @@ def _all_finite(x):
 
 
 @nb.njit(**_JIT)
+def _sigma(s, rho, sat):
+    """The switching function σ(s): sat(s/ρ) (``sat``) or sgn(s) (docs/design.md §2)."""
+    if sat:
+        return min(max(s / rho, -1.0), 1.0)
+    return np.sign(s)
+
+
+@nb.njit(**_JIT)
 def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
     """The law of docs/design.md §2 (z1, ż1 in ``w``, M in ``wm``): τ into ``w[TAU]``, D̂ advanced.
 
     τ = C q̇ + G − D̂ + M u (− d̂ with the NDO when ``cs[CS_OBSERVE]``), then
-    D̂ += h η M⁻¹ s (forward Euler of dD̂/dt = η M⁻ᵀ s; M = Mᵀ). Everything is computed into
-    scratch rows first and committed only when τ, D̂ (and the NDO's estimate) are finite;
-    returns whether it was.
+    D̂ += h η M⁻¹ (s − ξ) (forward Euler of dD̂/dt = η M⁻ᵀ (s − ξ); M = Mᵀ; ξ = 0 unless a
+    safety layer changed τ, docs/design.md §8.5). Everything is computed into scratch rows
+    first and committed only when τ, D̂ (and the NDO's estimate) are finite; returns
+    whether it was.
     """
     n = w.shape[1]
     M = wm[M_SYM]
@@ -507,12 +516,8 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
         c1, k1, gamma = w[C1, i], w[K1, i], w[GAMMA, i]
         z2 = dz1[i] + c1 * z1[i]
         s[i] = k1 * z1[i] + z2
-        if sat:
-            sigma = min(max(s[i] / w[RHO, i], -1.0), 1.0)
-        else:
-            sigma = np.sign(s[i])
         u[i] = (-k1 * (z2 - c1 * z1[i]) + a_d[i] - c1 * dz1[i] - gamma * s[i]
-                - w[DELTA, i] * gamma * sigma)
+                - w[DELTA, i] * gamma * _sigma(s[i], w[RHO, i], sat))
     nle, mu, tau = w[NLE], w[TMP], w[TAU_NEW]
     _tree_matvec(C, parent, v, nle, False)
     _tree_matvec(M, parent, u, mu, False)
@@ -525,9 +530,11 @@ def _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os):
         tau[i] = (nle[i] + G[i]) - w[D_HAT, i] + mu[i]
         if observe:
             tau[i] = tau[i] - ov[O_DNEW, i]
-    x = w[TMP]  # M⁻¹ s from M = LᵀDL (docs/design.md §8.6); not finite unless M is SPD
+    x = w[TMP]  # M⁻¹ (s − ξ) from M = LᵀDL (§8.6); not finite unless M is SPD
+    for i in range(n):
+        u[i] = s[i] - w[XI, i]  # u is used (in M u) and free
     _tree_factor(M, parent, 0.0, wm[M_FACTOR], w[M_G])
-    _tree_solve(wm[M_FACTOR], parent, w[M_G], s, x)
+    _tree_solve(wm[M_FACTOR], parent, w[M_G], u, x)
     dt = cs[CS_DT]
     D_new = w[D_NEW]
     for i in range(n):
@@ -580,12 +587,19 @@ def _clip(x, limit):
 
 
 @nb.njit(**_JIT)
+def _rate_limited(t, sv, i):
+    """τ_i = ``t`` moved no further than the rate limit allows from the τ sent last."""
+    last, step = sv[SV_LAST, i], sv[SV_STEP, i]
+    return last + _clip(t - last, step)
+
+
+@nb.njit(**_JIT)
 def safe_torque(v, G, w, sv):
-    """The fault torque into ``w[TAU]``: G − K_d q̇ within the effort limits (§8.5)."""
+    """The fault torque into ``w[TAU]``: G − K_d q̇ within the effort and rate limits (§8.5)."""
     tau = w[TAU]
     for i in range(tau.shape[0]):
-        tau[i] = _clip(G[i] - sv[SV_DAMPING, i] * v[i], sv[SV_EFFORT, i])
-        sv[SV_LAST, i] = tau[i]
+        target = _clip(G[i] - sv[SV_DAMPING, i] * v[i], sv[SV_EFFORT, i])
+        tau[i] = sv[SV_LAST, i] = _rate_limited(target, sv, i)
 
 
 @nb.njit(**_JIT)
@@ -615,26 +629,23 @@ def _safety_guard(q, v, G, w, cs, sv, ss):
     if ss[SS_FAULT] == 0.0:
         return False
     safe_torque(v, G, w, sv)
-    ss[SS_HAS_LAST] = 1.0
     ss[SS_COUNT] = count + 1.0
     return True
 
 
 @nb.njit(**_JIT)
-def _safety_shape(q, v, G, w, cs, sv, ss):
+def _safety_shape(q, v, G, w, wm, cs, sv, ss):
     """After the law: the τ sent, into ``w[TAU]`` (what the observer takes next period).
 
     Per joint: inside the position margin and moving toward the limit, G − K_d q̇ (oppose
     further motion); then saturation at the effort limit; then the rate limit from the τ
-    sent last (not at the first τ after reset). Each intervention is counted, and a joint
-    whose τ was changed keeps its D̂ of before this step (``w[D_OLD]``): the adaptive law
-    does not integrate an error the layer caused (conditional integration, no wind-up).
+    sent last (from reset on, which sets the torque the arm holds). Each intervention is
+    counted; Δτ = τ_sent − τ_law goes to :func:`_hedge` when the law adapts (no wind-up).
     """
     if ss[SS_ON] == 0.0:
         return
-    tau = w[TAU]
+    tau, change = w[TAU], w[U]  # u is free after the law
     vector_space = cs[CS_VECTOR_SPACE] != 0.0
-    has_last = ss[SS_HAS_LAST] != 0.0
     limited = False
     for i in range(tau.shape[0]):
         t = tau[i]
@@ -648,20 +659,40 @@ def _safety_shape(q, v, G, w, cs, sv, ss):
         if abs(t) > effort:
             t = _clip(t, effort)
             sv[SV_N_SAT, i] += 1.0
-        if has_last:
-            last, step = sv[SV_LAST, i], sv[SV_STEP, i]
-            if abs(t - last) > step:
-                t = last + _clip(t - last, step)
-                sv[SV_N_RATE, i] += 1.0
+        if abs(t - sv[SV_LAST, i]) > sv[SV_STEP, i]:
+            t = _rate_limited(t, sv, i)
+            sv[SV_N_RATE, i] += 1.0
+        change[i] = t - tau[i]
         limited = limited or t != tau[i]
         tau[i] = t
         sv[SV_LAST, i] = t
-    if limited:
-        for i in range(tau.shape[0]):
-            w[D_HAT, i] = w[D_OLD, i]
-    ss[SS_HAS_LAST] = 1.0
+    if cs[CS_ADAPT] != 0.0:
+        _hedge(w, wm, cs, limited)
     ss[SS_HELD] = 0.0  # a good measurement ends a run of held ones
     ss[SS_COUNT] += 1.0
+
+
+@nb.njit(**_JIT)
+def _hedge(w, wm, cs, limited):
+    """ξ_{k+1}: the part of s that the layer's Δτ = τ_sent − τ_law caused (§8.5).
+
+    ξ̇ = −γ ξ − δγ [σ(s) − σ(s − ξ)] + M⁻¹ Δτ by forward Euler at h, Δτ in ``w[U]``, M⁻¹
+    from the law's LᵀDL factors of this step. The adaptive law integrates s − ξ, whose
+    dynamics are the unconstrained loop's, so D̂ neither winds up nor stalls.
+    """
+    n = w.shape[1]
+    x = w[TMP]
+    if limited:
+        _tree_solve(wm[M_FACTOR], w[PARENT].view(np.int64), w[M_G], w[U], x)
+    sat, dt = cs[CS_SAT] != 0.0, cs[CS_DT]
+    for i in range(n):
+        xi = w[XI, i]
+        push = x[i] if limited else 0.0
+        if xi == 0.0 and push == 0.0:
+            continue
+        s, rho, gamma = w[S, i], w[RHO, i], w[GAMMA, i]
+        switch = _sigma(s, rho, sat) - _sigma(s - xi, rho, sat)
+        w[XI, i] = xi + dt * (-gamma * xi - w[DELTA, i] * gamma * switch + push)
 
 
 # The step kernels have fixed signatures (:func:`_fixed`): an input of another dtype or rank
@@ -688,14 +719,11 @@ def _absmc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss)
     if _safety_guard(q, v, G, w, cs, sv, ss):
         cs[CS_APPLIED] = 0.0
         return OK  # the fault torque, the law's state untouched
-    if ss[SS_ON] != 0.0:
-        for i in range(w.shape[1]):
-            w[D_OLD, i] = w[D_HAT, i]
     ok = _absmc_law(v, a_d, C, G, w, wm, cs, ov, om, os)
     cs[CS_APPLIED] = 0.0
     if not ok:
         return NONFINITE
-    _safety_shape(q, v, G, w, cs, sv, ss)
+    _safety_shape(q, v, G, w, wm, cs, sv, ss)
     return OK
 
 
@@ -728,7 +756,7 @@ def _smc_step(q, v, q_d, v_d, a_d, M_pin, C, G, w, wm, cs, ov, om, os, sv, ss):
         return OK
     if not _smc_law(v, a_d, C, G, w, wm, cs):
         return NONFINITE
-    _safety_shape(q, v, G, w, cs, sv, ss)
+    _safety_shape(q, v, G, w, wm, cs, sv, ss)
     return OK
 
 
@@ -748,9 +776,9 @@ def safety_guard(q, v, G, w, cs, sv, ss):
 
 
 @nb.njit(**_JIT)
-def safety_shape(q, v, G, w, cs, sv, ss):
+def safety_shape(q, v, G, w, wm, cs, sv, ss):
     """:func:`_safety_shape` alone, for the python path."""
-    _safety_shape(q, v, G, w, cs, sv, ss)
+    _safety_shape(q, v, G, w, wm, cs, sv, ss)
 
 
 @nb.njit(**_JIT)

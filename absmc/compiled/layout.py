@@ -33,12 +33,12 @@ from absmc.errors import ShapeError
 # variable s, z1 = q ⊖ q_d, then scratch (ż1, the acceleration command u, one temporary,
 # C q̇, and this step's s, τ and D̂ before they are committed: a step whose result is not
 # finite leaves the state as it was), the torque applied over the last period when the
-# caller gives it (else the observer takes the τ this controller commanded), D̂ before
-# this step (the safety layer keeps it on the joints whose τ it limited: no wind-up), the
-# kinematic tree (int64 parents, fixed at construction) and the row g of M's factors
-# (scratch; zero, as M has no hεX term).
+# caller gives it (else the observer takes the τ this controller commanded), ξ: the part
+# of s the safety layer caused, which the adaptive law does not integrate (docs/design.md
+# §8.5, no wind-up), the kinematic tree (int64 parents, fixed at construction) and the row
+# g of M's factors (scratch; zero, as M has no hεX term).
 (C1, K1, GAMMA, DELTA, ETA, RHO, D_HAT, TAU, S, Z1, DZ1, U, TMP, NLE, S_NEW, TAU_NEW, D_NEW,
- TAU_APPLIED, D_OLD, PARENT, M_G) = range(21)
+ TAU_APPLIED, XI, PARENT, M_G) = range(21)
 W_ROWS = M_G + 1
 #: Work row of each gain of :class:`absmc.Gains`, filled from ``Gains.for_joints``.
 GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rho": RHO}
@@ -46,9 +46,10 @@ GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "eta": ETA, "rh
 # Controller scalars ``cs``: h [s]; whether τ_{k−1} exists; nq; whether q lives in a vector
 # space (then the kernel forms z1 = q − q_d itself, else the caller writes q ⊖ q_d into
 # w[Z1] first); sat (1) or sgn (0) switching; whether the NDO runs inside the step; whether
-# this call's caller put the applied torque into w[TAU_APPLIED] (cleared by the step).
-CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE, CS_APPLIED = range(7)
-CS_SIZE = CS_APPLIED + 1
+# this call's caller put the applied torque into w[TAU_APPLIED] (cleared by the step);
+# whether the law adapts D̂ from s (then the safety layer keeps ξ, docs/design.md §8.5).
+CS_DT, CS_HAS_TAU, CS_NQ, CS_VECTOR_SPACE, CS_SAT, CS_OBSERVE, CS_APPLIED, CS_ADAPT = range(8)
+CS_SIZE = CS_ADAPT + 1
 
 # Controller matrices ``wm`` (WM_MATS, nv, nv): symmetrised M (on the tree's pattern; zero
 # elsewhere, as Pinocchio's), scratch for its factors (docs/design.md §8.6).
@@ -81,11 +82,10 @@ OS_SIZE = OS_SOLVED + 1
 (SV_EFFORT, SV_STEP, SV_LOWER, SV_UPPER, SV_MARGIN, SV_VMAX, SV_DAMPING, SV_LAST, SV_GRAV,
  SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD) = range(13)
 SV_ROWS = SV_N_HOLD + 1
-# Safety scalars ``ss``: whether the layer is on; whether a τ was sent since reset; the
-# fault (0 none, else a FAULT_* cause), its joint and its sample; the sample count; the
-# measurements held in a row, and how many may be.
-SS_ON, SS_HAS_LAST, SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD, SS_HOLD_MAX = (
-    range(8))
+# Safety scalars ``ss``: whether the layer is on; the fault (0 none, else a FAULT_* cause),
+# its joint and its sample; the sample count; the measurements held in a row, and how many
+# may be. (The τ sent last exists from reset on: the torque the arm holds, §8.5.)
+SS_ON, SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD, SS_HOLD_MAX = range(7)
 SS_SIZE = SS_HOLD_MAX + 1
 #: Fault causes in ``ss[SS_FAULT]``.
 FAULT_NONE, FAULT_POSITION, FAULT_VELOCITY, FAULT_MEASUREMENT, FAULT_LATE = range(5)
@@ -194,6 +194,10 @@ class ObserverState:
         self.os[OS_HEPS] = self._heps
         self.os[OS_EVERY] = self._every
 
+    def forget_previous(self) -> None:
+        """No previous sample: the next update keeps d̂ and only takes its sample."""
+        self.os[OS_HAS_PREV] = 0.0
+
     def use_tree(self, parents) -> None:
         """Take M and C with the sparsity of this kinematic tree (:func:`tree_parents`).
 
@@ -251,10 +255,18 @@ class SafetyState:
         self.ss[SS_HOLD_MAX] = hold_max
         self.ss[SS_ON] = 1.0
 
-    def reset(self) -> None:
-        """Start a run: no fault, nothing sent, counters at zero."""
-        self.sv[[SV_LAST, SV_GRAV, SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD]] = 0.0
-        self.ss[[SS_HAS_LAST, SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD]] = 0.0
+    def reset(self, tau_start=None) -> None:
+        """Start a run: no fault, counters at zero, the arm holding ``tau_start``.
+
+        Args:
+            tau_start: The torque (nv,) [N·m] the arm holds at the start, the one the rate
+                limit starts from (docs/design.md §8.5), clipped to the effort limits; 0
+                when ``None``.
+        """
+        self.sv[[SV_GRAV, SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD]] = 0.0
+        start = 0.0 if tau_start is None else tau_start
+        self.sv[SV_LAST] = np.clip(start, -self.sv[SV_EFFORT], self.sv[SV_EFFORT])
+        self.ss[[SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD]] = 0.0
 
     @property
     def on(self) -> bool:
@@ -278,14 +290,16 @@ class ControllerState:
         nv: Number of joints (velocity size).
         vector_space: Whether z1 = q − q_d (every joint a vector space).
         sat: sat(s/ρ) switching (``True``) or sgn(s).
+        adapt: Whether the law adapts D̂ from s (the safety layer then keeps ξ, the part
+            of s it caused, out of the adaptation: docs/design.md §8.5).
         observer: The NDO's state when the NDO runs inside the step, else ``None``.
         parents: The kinematic tree (:func:`tree_parents`) whose sparsity M and C have; a
             chain (dense) when ``None``.
     """
 
     def __init__(self, gains: Mapping[str, np.ndarray], dt: float, nq: int, nv: int,
-                 vector_space: bool, *, sat: bool = False, observer: ObserverState | None = None,
-                 parents=None):
+                 vector_space: bool, *, sat: bool = False, adapt: bool = False,
+                 observer: ObserverState | None = None, parents=None):
         self.nq, self.nv = nq, nv
         self.w = np.zeros((W_ROWS, nv))
         for name, row in GAIN_ROWS.items():
@@ -297,6 +311,7 @@ class ControllerState:
         self.cs[CS_NQ] = nq
         self.cs[CS_VECTOR_SPACE] = vector_space
         self.cs[CS_SAT] = sat
+        self.cs[CS_ADAPT] = adapt
         self.safety = SafetyState(nv)
         self.attach(observer)
 
@@ -311,8 +326,12 @@ class ControllerState:
             observer.use_tree(self.parents)
 
     def reset(self) -> None:
-        """Start a run: D̂ = 0, τ = 0, s = 0, no τ_{k−1}, no fault (the observer resets itself)."""
-        for row in (D_HAT, TAU, S):
+        """Start a run: D̂ = 0, τ = 0, s = 0, ξ = 0, no τ_{k−1}, no fault.
+
+        The observer resets itself; the safety layer starts from τ = 0 until the controller
+        gives it the torque the arm holds (:meth:`SafetyState.reset`).
+        """
+        for row in (D_HAT, TAU, S, XI):
             self.w[row] = 0.0
         self.cs[CS_HAS_TAU] = 0.0
         self.safety.reset()
@@ -362,6 +381,11 @@ class ControllerState:
     def D_hat(self) -> np.ndarray:
         """The adaptive estimate D̂ (nv,) in [N·m] for the next step (a view)."""
         return self.w[D_HAT]
+
+    @property
+    def xi(self) -> np.ndarray:
+        """ξ (nv,) [rad/s]: the part of s the safety layer caused (a view, docs/design.md §8.5)."""
+        return self.w[XI]
 
     @property
     def M(self) -> np.ndarray:

@@ -45,6 +45,7 @@ class AdaptiveBacksteppingSMC(CompiledController):
     """
 
     compiled_law = "absmc_step"
+    adapts = True
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  switching: str = "sat", observer: DisturbanceObserver | None = None,

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import copy
+import reprlib
 from abc import ABC, abstractmethod
 
 import numpy as np
 
 from absmc.compiled.layout import (
-    D_HAT,
-    D_OLD,
     FAULT_MEASUREMENT,
     SS_COUNT,
     SS_FAULT,
@@ -24,15 +23,18 @@ from absmc.compiled.layout import (
     SV_N_POS,
     SV_N_RATE,
     SV_N_SAT,
+    SV_STEP,
     ControllerState,
     tree_parents,
 )
 from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
 from absmc.errors import (
+    ConcurrentCallError,
     ConfigurationError,
     ControllerStateError,
     NonFiniteError,
     NonFiniteTorqueError,
+    ShapeError,
 )
 from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
@@ -45,6 +47,52 @@ def kernels():
     from absmc.compiled import kernels as module
 
     return module
+
+
+def checked_torque(value, nv: int, owner: object, source: str) -> np.ndarray:
+    """A torque a law (or a controller) returned, as a float vector (nv,) [N·m].
+
+    Args:
+        value: What it returned.
+        nv: The robot's number of joints.
+        owner: Its controller, named in the error.
+        source: What returned it, after the controller's class name: ``".law()"``, say.
+
+    Raises:
+        ShapeError: ``value`` is not a vector of nv real numbers: another shape (a scalar,
+            (n, 1), another length), strings, booleans, complex numbers or objects; it is
+            never broadcast or cast.
+    """
+    if isinstance(value, np.ndarray) and value.shape == (nv,) and value.dtype.kind in "fiu":
+        return value.astype(float, copy=False)
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # a ragged sequence, say
+        array = None
+    if array is not None and array.shape == (nv,) and array.dtype.kind in "fiu":
+        return array.astype(float)
+    sequence = {np.ndarray: "an array", list: "a list", tuple: "a tuple"}.get(type(value))
+    got = (f"{sequence} of shape {array.shape}, dtype {array.dtype}"
+           if array is not None and sequence else
+           f"{type(value).__name__} {reprlib.repr(value)}" if value is not None else "None")
+    raise ShapeError(f"{type(owner).__qualname__}{source} returned {got}: a torque is a "
+                     f"vector of nv = {nv} real numbers [N·m], shape ({nv},)")
+
+
+def _concurrent_call(controller: object) -> ConcurrentCallError:
+    """The error of a call that began while another call of ``controller`` was running."""
+    return ConcurrentCallError(
+        f"{type(controller).__name__} was called while a call of it was still running (from "
+        "another thread, or from inside its own law): one controller serves one control "
+        "loop; give each thread its own controller")
+
+
+def _v_index(model, i: int) -> int:
+    """The first velocity coordinate of the joint that holds configuration coordinate i."""
+    for joint in range(1, model.njoints):
+        if model.idx_qs[joint] <= i < model.idx_qs[joint] + model.nqs[joint]:
+            return int(model.idx_vs[joint])
+    return 0
 
 
 class Controller(ABC):
@@ -90,16 +138,32 @@ class Controller(ABC):
         """Which code runs a period (docs/design.md §8.1): here ``"python"``, :meth:`law`."""
         return StepPath(PYTHON, f"{type(self).__qualname__} has no compiled step")
 
-    def reset(self, q0, v0=None) -> None:
-        """Start a run from measured state (q0, q̇0); q̇0 = 0 by default."""
-        self.robot.check_q(q0, "q0")
-        if v0 is not None:
-            self.robot.check_v(v0, "v0")
+    def reset(self, q0, v0=None, tau0=None) -> None:
+        """Start a run from measured state (q0, q̇0); q̇0 = 0 by default.
+
+        Args:
+            q0: Measured configuration (nq,).
+            v0: Measured velocity (nv,) [rad/s]; zero by default.
+            tau0: The torque (nv,) [N·m] the arm's drives hold now, measured, where the
+                caller has it; a safety layer's rate limit starts from it (bumpless start,
+                docs/design.md §8.5). ``None``: the model's C(q0, q̇0) q̇0 + G(q0).
+
+        Raises:
+            ShapeError, NonFiniteError: An argument is not a finite vector of its size.
+        """
+        self._checked_start(q0, v0, tau0)
         self.tau = np.zeros(self.robot.nv)
         self.s = np.zeros(self.robot.nv)
         self._tau_prev: np.ndarray | None = None
         self._reset_state()
         self._ready = True
+
+    def _checked_start(self, q0, v0, tau0) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(q0, q̇0, τ0) of :meth:`reset` as float arrays (q̇0 = 0 by default), or raise."""
+        robot = self.robot
+        return (robot.check_q(q0, "q0"),
+                np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0"),
+                None if tau0 is None else robot.check_v(tau0, "tau0"))
 
     def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
         """One control period: measured state and reference sample in, torque out.
@@ -125,7 +189,22 @@ class Controller(ABC):
             NonFiniteTorqueError: The torque would not be finite (an overflow at an
                 unphysical measurement); the call then leaves the controller as it was
                 (a subclass's own law: its own attributes are its to keep).
+            ShapeError: A subclass's :meth:`law` returned no vector of nv real numbers.
+            ConcurrentCallError: Called while a call of it was running (another thread).
         """
+        if self._in_call:
+            raise _concurrent_call(self)
+        self._in_call = True  # no call between test and set: atomic under the GIL
+        try:
+            return self._call(q, v, q_d, v_d, a_d, tau_applied)
+        finally:
+            self._in_call = False
+
+    #: Whether a call is running (:class:`ConcurrentCallError` for a second one).
+    _in_call = False
+
+    def _call(self, q, v, q_d, v_d, a_d, tau_applied) -> np.ndarray:
+        """:meth:`__call__`'s period, inside its guard against a concurrent call."""
         if not self._ready:
             raise ControllerStateError(f"call {type(self).__name__}.reset(q0, v0) before "
                                        "the first control step")
@@ -152,8 +231,8 @@ class Controller(ABC):
         q, v, q_d, v_d, a_d = self._checked(q, v, q_d, v_d, a_d)
         z1 = self.robot.difference(q_d, q)
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
-            tau = np.asarray(self.law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v)),
-                             dtype=float)
+            tau = self.law(z1, v - v_d, a_d, v, self.robot.dynamics(q, v))
+        tau = checked_torque(tau, self.robot.nv, self, ".law()")
         if not np.all(np.isfinite(tau)):
             raise NonFiniteTorqueError(self.robot.dof_joint_names[int(np.flatnonzero(
                 ~np.isfinite(tau))[0])], type(self).__name__)
@@ -233,6 +312,10 @@ class CompiledController(Controller):
 
     _overrides_law = False
 
+    #: Whether the law adapts an estimate from s (D̂): the safety layer then keeps the part
+    #: of s it caused out of the adaptation (docs/design.md §8.5).
+    adapts: bool = False
+
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  sat: bool = False, observer: DisturbanceObserver | None = None,
                  safety: Safety | None = None):
@@ -242,7 +325,7 @@ class CompiledController(Controller):
             observer.reset(robot.nv)
         #: The compiled state (docs/design.md §8.2): named views of the step's buffers.
         self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
-                                     robot.is_vector_space, sat=sat,
+                                     robot.is_vector_space, sat=sat, adapt=self.adapts,
                                      parents=tree_parents(robot.model))
         #: The safety layer between the law and the actuators (docs/design.md §8.5), or None.
         self.safety = safety
@@ -287,12 +370,31 @@ class CompiledController(Controller):
                                      None if self.safety is None else self._hold)
             self._tau_prev = self.tau = state.tau
 
+    def reset(self, q0, v0=None, tau0=None) -> None:
+        """Start a run, as :meth:`Controller.reset`; the safety layer from the held torque.
+
+        The rate limit starts from ``tau0``, or the model's C(q0, q̇0) q̇0 + G(q0) without
+        it (a bumpless start, docs/design.md §8.5).
+        """
+        super().reset(q0, v0, tau0)
+        if self.safety is not None:
+            q0, v0, tau0 = self._checked_start(q0, v0, tau0)
+            if tau0 is None:
+                tau0 = self.robot.inverse_dynamics(q0, v0, np.zeros(self.robot.nv))
+            self.state.safety.reset(tau0)
+
     def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
         """One control period, as :meth:`Controller.__call__` (same inputs, output, errors)."""
-        run = self._run
-        if run is None:  # before reset, or the python path
-            return super().__call__(q, v, q_d, v_d, a_d, tau_applied)
-        return run(q, v, q_d, v_d, a_d, tau_applied)
+        if self._in_call:
+            raise _concurrent_call(self)
+        self._in_call = True  # no call between test and set: atomic under the GIL
+        try:
+            run = self._run
+            if run is None:  # before reset, or the python path
+                return self._call(q, v, q_d, v_d, a_d, tau_applied)
+            return run(q, v, q_d, v_d, a_d, tau_applied)
+        finally:
+            self._in_call = False
 
     step = __call__
 
@@ -309,25 +411,24 @@ class CompiledController(Controller):
             except NonFiniteError:
                 return self._hold(q, v)
             G = self.robot.gravity(qc)
-            w, cs = self.state.w, self.state.cs
+            w, wm, cs = self.state.w, self.state.wm, self.state.cs
             if kernels().safety_guard(qc, vc, G, w, cs, *safety.args):
                 return self.state.tau.copy()
-            w[D_OLD] = w[D_HAT]  # kept where the layer limits τ (no wind-up)
         saved = [a.copy() for a in self.state.args]
         observer = None if self.observer is None else copy.deepcopy(vars(self.observer))
         try:
             tau = super()._step(q, v, q_d, v_d, a_d)
-        except NonFiniteError:  # the law's or the observer's result: undo both
+        except (NonFiniteError, ShapeError) as exc:  # the law's or the observer's: undo both
             for buffer, before in zip(self.state.args, saved, strict=True):
                 buffer[...] = before
             if observer is not None:
                 vars(self.observer).update(observer)
-            if safety.on:
+            if safety.on and isinstance(exc, NonFiniteError):
                 return self._hold(q, v)
             raise
         if safety.on:
             self.state.tau[:] = tau
-            kernels().safety_shape(qc, vc, G, w, cs, *safety.args)
+            kernels().safety_shape(qc, vc, G, w, wm, cs, *safety.args)
             tau = self.state.tau.copy()
         return tau
 
@@ -335,21 +436,34 @@ class CompiledController(Controller):
         """The safety layer's answer to a measurement that is not finite (§8.5).
 
         The last torque sent, for up to ``hold_periods`` periods in a row; then a fault:
-        gravity compensation at the last good measurement, within the effort limits.
+        gravity compensation at the last good measurement, within the effort limits,
+        reached at the rate limit. The observer skips the sample (its next one-step
+        estimate starts afresh instead of spanning the gap).
         """
         sv, ss = self.state.safety.args
         ss[SS_HELD] += 1.0
         sv[SV_N_HOLD] += 1.0
         if ss[SS_FAULT] == 0.0 and ss[SS_HELD] > ss[SS_HOLD_MAX]:
-            bad = [i for i, x in enumerate(np.ravel(np.asarray(v, dtype=float)))
-                   if not np.isfinite(x)] if np.size(v) == self.robot.nv else []
-            ss[SS_FAULT], ss[SS_FAULT_JOINT] = FAULT_MEASUREMENT, bad[0] if bad else 0
+            ss[SS_FAULT], ss[SS_FAULT_JOINT] = FAULT_MEASUREMENT, self._bad_joint(q, v)
             ss[SS_FAULT_SAMPLE] = ss[SS_COUNT]
         if ss[SS_FAULT] != 0.0:
-            sv[SV_LAST] = np.clip(sv[SV_GRAV], -sv[SV_EFFORT], sv[SV_EFFORT])
+            target = np.clip(sv[SV_GRAV], -sv[SV_EFFORT], sv[SV_EFFORT])
+            sv[SV_LAST] += np.clip(target - sv[SV_LAST], -sv[SV_STEP], sv[SV_STEP])
+        if self.observer is not None:
+            self.observer.skip_sample()
         ss[SS_COUNT] += 1.0
         self.state.tau[:] = sv[SV_LAST]
         return self.state.tau.copy()
+
+    def _bad_joint(self, q, v) -> int:
+        """The first joint whose measured q̇, else q, is not finite (0 when none can be told)."""
+        robot = self.robot
+        for x, size in ((v, robot.nv), (q, robot.nq)):
+            x = np.ravel(np.asarray(x, dtype=float)) if np.size(x) == size else None
+            bad = [] if x is None else np.flatnonzero(~np.isfinite(x))
+            if len(bad):
+                return int(bad[0]) if size == robot.nv else _v_index(robot.model, int(bad[0]))
+        return 0
 
     @property
     def fault(self) -> SafetyFault | None:

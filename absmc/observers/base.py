@@ -38,6 +38,14 @@ class DisturbanceObserver(ABC):
     def reset(self, nv: int) -> None:
         """Forget the past; d̂ = 0."""
 
+    def skip_sample(self) -> None:  # noqa: B027 -- a hook: nothing to do for most observers
+        """The controller took no sample this period (its safety layer held the torque).
+
+        The next :meth:`update` must not form its one-step estimate across the gap: it
+        keeps d̂ and starts afresh from its own sample (docs/design.md §8.5). An observer
+        that keeps a previous sample overrides this.
+        """
+
     @abstractmethod
     def update(self, v: np.ndarray, terms: DynamicsTerms, tau_prev: np.ndarray | None
                ) -> np.ndarray:

@@ -115,6 +115,10 @@ class MomentumObserver(DisturbanceObserver):
                                      f"but the robot has nv = {nv} joints")
         self._allocate(nv)
 
+    def skip_sample(self) -> None:
+        """No sample this period: the next update keeps d̂ and only takes its sample."""
+        self._has_prev = False
+
     @property
     def gains_per_joint(self) -> np.ndarray:
         """K_O,i per joint (nv,) in [1/s]."""

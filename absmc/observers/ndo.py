@@ -106,6 +106,10 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         self._X = lower_triangular_ones(nv)
         self._no_tau = np.zeros(nv)
 
+    def skip_sample(self) -> None:
+        """No sample this period: the next update keeps d̂ and only takes its sample."""
+        self.state.forget_previous()
+
     @property
     def kernel_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ov, om, os): the buffers the compiled update reads and writes (``state.args``)."""

@@ -87,6 +87,16 @@ class Plant(ABC):
         """The disturbance acting at the present sample (nv,) in [N·m], or ``None``."""
         return None
 
+    def holding_torque(self) -> np.ndarray | None:
+        """The torque (nv,) [N·m] that holds the present state unaccelerated, or ``None``.
+
+        What the arm's drives hold before the controller starts (a joint-torque sensor's
+        reading): :func:`absmc.simulate` gives it to ``controller.reset`` so that a safety
+        layer's rate limit starts from it (docs/design.md §8.5). ``None`` (the default):
+        unknown; the controller then starts from its model's.
+        """
+        return None
+
     def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
                          momentum=None):
         """:func:`absmc.simulate`'s periods on this plant as one compiled loop, or ``None``.
@@ -139,6 +149,16 @@ class RobotPlant(Plant):
     def saturated(self) -> bool:
         """Whether some τ_i was clipped in the last period (a limit of the plant's)."""
         return self._saturated
+
+    def holding_torque(self) -> np.ndarray:
+        """τ (nv,) [N·m] for which the plant's q̈ = 0 now: its C q̇ + G and passive forces − d."""
+        d = self.disturbance
+        tau = self._unaccelerated_torque()
+        return tau if d is None else tau - d
+
+    def _unaccelerated_torque(self) -> np.ndarray:
+        """τ (nv,) [N·m] for q̈ = 0 at the present state without the disturbance model."""
+        raise NotImplementedError
 
     @property
     def disturbance(self) -> np.ndarray | None:

@@ -489,6 +489,16 @@ class MujocoPlant(RobotPlant):
         self._saturated = False
         self._tau_applied = np.zeros(self.nv)
 
+    def _unaccelerated_torque(self) -> np.ndarray:
+        """MuJoCo's C q̇ + G less its passive forces (q̈ = 0), the viscous part of d kept in d.
+
+        The disturbance's viscous friction −k q̇ runs as MuJoCo damping (:meth:`reset`), so
+        it is in ``qfrc_passive`` and also in the d that :meth:`holding_torque` subtracts.
+        """
+        dof, data = self._dof_at, self.data
+        viscous = 0.0 if self._forcing is None else self._forcing.viscous * self._v
+        return data.qfrc_bias[dof] - data.qfrc_passive[dof] - viscous
+
     def advance(self, tau: np.ndarray) -> None:
         """Hold τ (after the plant's ranges) and d over one period: ``substeps`` MuJoCo steps.
 

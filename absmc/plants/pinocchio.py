@@ -94,6 +94,10 @@ class PinocchioPlant(RobotPlant):
         self._start = (None if self._forcing is None or self._forcing.state is None
                        else (np.empty(self.nq), np.empty(self.nv)))
 
+    def _unaccelerated_torque(self) -> np.ndarray:
+        """C q̇ + G of the plant's model at the present state (RNEA with q̈ = 0)."""
+        return self.robot.inverse_dynamics(self._q, self._v, np.zeros(self.nv))
+
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped at the limits; τ itself without limits or when within them."""
         limit = self.limit
