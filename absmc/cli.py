@@ -27,11 +27,12 @@ ctrl=mjcf,...`` for renamed joints, ``--replace-actuators`` to drop its servos,
 
 Trajectories: ``absmc track`` follows ``--to Q1,...,Qn`` (a time-optimal jerk-limited move
 from home), ``--waypoints FILE`` (one through the file's positions, from home) or
-``--trajectory FILE`` (a timed CSV/NPZ file) instead of its sinusoids, joined from rest at
-home; it refuses an infeasible one (exit status 2, the report's first line) unless
-``--allow-infeasible``. ``absmc check ROBOT FILE`` prints the feasibility report of what
-``absmc track`` would run and writes feasibility.png: exit status 0 when feasible, 1 when
-not, 2 on bad input.
+``--trajectory FILE`` (a timed CSV/NPZ file; ``--bc`` its spline's end conditions, ``--end``
+whether it stops smoothly after its last point, docs/design.md §11) instead of its
+sinusoids, joined from rest at home; it refuses an infeasible one (exit status 2, the
+report's first line) unless ``--allow-infeasible``. ``absmc check ROBOT FILE`` prints the
+feasibility report of what ``absmc track`` would run (with ``--torque-rate-limit``) and
+writes feasibility.png: exit status 0 when feasible, 1 when not, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -455,22 +456,49 @@ def _plant_spec(args):
 def _target(text: str, robot):
     """The configuration (nq,) of ``--to``: one joint position per controlled joint.
 
+    Warns (TrajectoryWarning) for a continuous joint asked to turn by π or more from home:
+    it goes the short way.
+
     Raises:
-        ConfigurationError: Not numbers, or not one per controlled joint.
+        ConfigurationError: Not one finite number per controlled joint; the message names
+            the joint.
     """
     import numpy as np
 
     from absmc.trajectories import JointChart
 
-    try:
-        theta = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        raise ConfigurationError(f"--to {text!r}: give numbers separated by commas") from None
-    if theta.shape != (robot.nv,) or not np.isfinite(theta).all():
-        raise ConfigurationError(f"--to has {theta.size} finite number(s); {robot.name} has "
-                                 f"{robot.nv} controlled joints "
-                                 f"({', '.join(robot.dof_joint_names)})")
-    return JointChart.of(robot).configs(theta[None])[0]
+    chart = JointChart.of(robot)
+    fields = [x.strip() for x in text.split(",")]
+    if len(fields) != chart.nv:
+        raise ConfigurationError(f"--to has {len(fields)} number(s); {robot.name} has "
+                                 f"{chart.nv} controlled joints ({', '.join(chart.names)})")
+    theta = np.empty(chart.nv)
+    for j, (name, field) in enumerate(zip(chart.names, fields, strict=True)):
+        try:
+            theta[j] = float(field)
+        except ValueError:
+            raise ConfigurationError(f"--to: {field!r} for joint {name!r} is not a number"
+                                     ) from None
+        if not math.isfinite(theta[j]):
+            raise ConfigurationError(f"--to: {field!r} for joint {name!r} is not a finite "
+                                     "number")
+    _warn_short_way(chart, chart.angles(robot.q_home), theta)
+    return chart.configs(theta[None])[0]
+
+
+def _warn_short_way(chart, home, theta) -> None:
+    """Warn for each continuous joint ``--to`` asks to turn by π or more from home."""
+    import numpy as np
+
+    from absmc.trajectories import TrajectoryWarning
+    from absmc.trajectories.base import short_way_steps
+
+    for _, j, taken, _ in short_way_steps(chart, np.vstack([home, theta])):
+        warnings.warn(TrajectoryWarning(
+            f"--to: continuous joint {chart.names[j]!r} is asked to turn "
+            f"{theta[j] - home[j]:+.4g} rad from home ({home[j]:.4g} rad) to {theta[j]:.4g} "
+            f"rad; it goes the short way, {taken:+.4g} rad: for more than half a turn, give "
+            "--waypoints less than π apart"), stacklevel=2)
 
 
 def _move(robot, targets, args):
@@ -480,8 +508,8 @@ def _move(robot, targets, args):
     from absmc.trajectories import RuckigMove
 
     home = robot.q_home
-    if np.allclose(targets[0], home, rtol=0.0, atol=1e-12):  # a file that starts at home
-        targets = targets[1:]
+    if len(targets) > 1 and np.allclose(targets[0], home, rtol=0.0, atol=1e-12):
+        targets = targets[1:]  # a file that starts at home (a move to home alone: a hold)
     return RuckigMove(np.vstack([home[None], targets]), robot,
                       max_acceleration=args.max_acceleration, max_jerk=args.max_jerk,
                       dt=args.dt)
@@ -492,7 +520,7 @@ def _trajectory(args, robot):
     from absmc.trajectories import load_trajectory, load_waypoints
 
     if args.trajectory is not None:
-        return load_trajectory(args.trajectory, robot)
+        return load_trajectory(args.trajectory, robot, **_file_options(args))
     if args.waypoints is not None:
         return _move(robot, load_waypoints(args.waypoints, robot), args)
     if args.to is not None:
@@ -500,8 +528,17 @@ def _trajectory(args, robot):
     return None
 
 
+def _file_options(args) -> dict:
+    """``load_trajectory``'s options from ``--bc``, ``--end`` and the move limits."""
+    return {"bc_type": args.bc, "end": args.end, "max_acceleration": args.max_acceleration,
+            "max_jerk": args.max_jerk}
+
+
 def _check_feasible(robot, scenario, allow: bool) -> None:
     """Refuse the scenario's trajectory if infeasible; with ``allow``, warn and go on.
+
+    The check covers the run as it is tracked (blend-in, trajectory, stop) and the torque
+    rate against the scenario's safety layer's limit, if it has one.
 
     Raises:
         ConfigurationError: The report's first line, when infeasible and not ``allow``.
@@ -510,7 +547,9 @@ def _check_feasible(robot, scenario, allow: bool) -> None:
     from absmc.track import trajectory_setup
 
     setup = trajectory_setup(robot, scenario.trajectory, scenario.seed, scenario.duration)
-    report = check(robot, setup.reference, payload=scenario.payload_kg, dt=scenario.dt)
+    rate = None if scenario.safety is None else scenario.safety.torque_rate_limit
+    report = check(robot, setup.reference, payload=scenario.payload_kg, dt=scenario.dt,
+                   torque_rate_limit=rate)
     if report.ok:
         return
     if not allow:
@@ -635,7 +674,7 @@ def _rehearse(robot, scenario, setup, gains) -> list[str]:
         print(safety_line(f"{name} (realtime)", ctrl.safety_report()))
         if ctrl.fault is not None:
             faults.append(f"realtime {name}: {ctrl.fault}")
-    if report.fault is not None:
+    if report.fault is not None and report.fault.cause == "late":  # else ctrl.fault's
         faults.append(f"realtime {name}: {report.fault}; the loop stopped")
     sys.stdout.flush()
     return faults
@@ -696,9 +735,11 @@ def _cmd_check(args) -> int:
         warnings.simplefilter("always")
         robot = _load(args)
         trajectory = (_move(robot, load_waypoints(args.file, robot), args) if args.waypoints
-                      else load_trajectory(args.file, robot))
+                      else load_trajectory(args.file, robot, **_file_options(args)))
         reference = trajectory_setup(robot, trajectory).reference
-        report = check(robot, reference, payload=args.payload, dt=args.dt)
+        rate = None if math.isinf(args.torque_rate_limit) else args.torque_rate_limit
+        report = check(robot, reference, payload=args.payload, dt=args.dt,
+                       torque_rate_limit=rate)
     _print_warnings(caught)
     out = args.out or _default_out(f"check-{robot.name}")
     with run_folder(out, "check") as run:
@@ -794,6 +835,21 @@ def _move_limit_arguments(p) -> None:
                    f"(default {DEFAULT_MAX_JERK:g})")
 
 
+def _file_arguments(p) -> None:
+    """How a trajectory file's spline ends and what follows it (docs/design.md §11)."""
+    from absmc.trajectories.files import END_MODES
+    from absmc.trajectories.spline import BOUNDARY_CONDITIONS
+
+    p.add_argument("--bc", choices=BOUNDARY_CONDITIONS, default=BOUNDARY_CONDITIONS[0],
+                   help="end conditions of a file's spline without velocity columns: "
+                        "not-a-knot (default: derivatives from the data), natural (zero "
+                        "acceleration at the ends) or clamped (at rest at the ends)")
+    p.add_argument("--end", choices=END_MODES, default=END_MODES[0],
+                   help="after a file's last point: stop (default: a smooth stop to rest "
+                        "within --max-acceleration and --max-jerk) or exact (hold the last "
+                        "point; a file that ends moving is then infeasible)")
+
+
 def _trajectory_arguments(p) -> None:
     """``absmc track``'s trajectory flags, in place of its sinusoids."""
     g = p.add_argument_group("trajectory", "instead of the sinusoids, from rest at home; an "
@@ -807,6 +863,7 @@ def _trajectory_arguments(p) -> None:
     which.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
                        help="a timed trajectory file (.csv or .npz), joined from home")
     _move_limit_arguments(g)
+    _file_arguments(g)
     g.add_argument("--allow-infeasible", action="store_true",
                    help="run a trajectory over the limits anyway (a warning line)")
 
@@ -893,9 +950,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("check", help="is a trajectory feasible on a robot? (no controller)",
                        description="Print the feasibility report (position and velocity "
-                       "limits, the RNEA torque against the effort limits) of what absmc track "
-                       "would run, the trajectory joined from rest at home, and write "
-                       "feasibility.png. Exit status 0: feasible; 1: infeasible; 2: bad input.")
+                       "limits, the end at rest, the RNEA torque against the effort limits "
+                       "and its rate against --torque-rate-limit) of what absmc track would "
+                       "run: the trajectory joined from rest at home, stopped after its end, "
+                       "and write feasibility.png. Exit status 0: feasible; 1: infeasible; "
+                       "2: bad input.")
     _robot_arguments(p)
     p.add_argument("file", type=Path, help="a trajectory file (.csv or .npz)")
     p.add_argument("--waypoints", action="store_true",
@@ -905,6 +964,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=_positive_float, default=1e-3,
                    help="sampling period [s] (and the moves' period)")
     _move_limit_arguments(p)
+    _file_arguments(p)
+    p.add_argument("--torque-rate-limit", type=_rate_limit, default=1000.0, metavar="NMPS",
+                   help="largest |dτ/dt| per joint [N·m/s], a number > 0 or none (default "
+                        "1000, absmc track's safety layer)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/check-ROBOT)")
     p.set_defaults(func=_cmd_check)

@@ -1,14 +1,16 @@
 """Tracking on any URDF arm (docs/design.md §7): ``absmc track ROBOT``.
 
 Per-joint sinusoids about a home pose inside the position limits (amplitude 0.2 rad,
-prismatic joints 10 % of their range, ω = 0.35π rad/s as in the paper) from an initial
-offset of 0.1 rad (prismatic 5 % of range), under the paper's disturbance pattern scaled
-to each joint's inertia, with torque saturation at the URDF effort limits. Every
-controller runs behind the scenario's safety layer when it has one (docs/design.md §8.5;
-``absmc track`` gives it :data:`DEFAULT_SAFETY`, effort saturation and a 1000 N·m/s
-torque-rate limit; the library's :class:`TrackScenario` has none unless asked); its
-interventions go into metrics.json and summary.md, and a run the layer faults ends at the
-fault and gets no §6 metrics (they are defined over the whole run).
+prismatic joints 10 % of their range, ω = 0.35π rad/s as in the paper), started from rest
+at their centre and joined onto the sinusoids over :data:`SINUSOID_BLEND` (docs/design.md
+§11.2: no step in q̇_d or q̈_d), the arm at rest at an initial offset of 0.1 rad from it
+(prismatic 5 % of range: the error the controller must remove), under the
+paper's disturbance pattern scaled to each joint's inertia, with torque saturation at the
+URDF effort limits. Every controller runs behind the scenario's safety layer when it has
+one (docs/design.md §8.5; ``absmc track`` gives it :data:`DEFAULT_SAFETY`, effort
+saturation and a 1000 N·m/s torque-rate limit; the library's :class:`TrackScenario` has
+none unless asked); its interventions go into metrics.json and summary.md, and a run the
+layer faults ends at the fault and gets no §6 metrics (they are defined over the whole run).
 
 A scenario may carry a trajectory of the user's instead (:attr:`TrackScenario.trajectory`:
 a move, waypoints, a file): the arm then starts at rest at its home pose and the reference
@@ -54,6 +56,10 @@ AMPLITUDE_RAD = 0.2
 OFFSET_RAD = 0.1
 PRISMATIC_AMPLITUDE = 0.10  # fraction of the joint's range
 PRISMATIC_OFFSET = 0.05
+#: Time [s] over which the sinusoids are joined from the arm at rest at its offset (a
+#: minimum-jerk blend; over 0.2 s its own torque rate, ≈ M·60·offset/T³, would exceed
+#: 1000 N·m/s on the UR5).
+SINUSOID_BLEND = 0.5
 #: Joint inertia at which the disturbance has the paper's size [kg·m²].
 DISTURBANCE_INERTIA = 3.0
 #: The safety layer of the ``absmc track`` command by default: saturation at the URDF effort
@@ -213,8 +219,14 @@ def _joint_slices(robot: Robot):
 
 
 def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0,
-                trajectory: Reference | None = None) -> TrackSetup:
+                trajectory: Reference | None = None,
+                blend: float | None = SINUSOID_BLEND) -> TrackSetup:
     """The reference about a home pose inside the limits, q0 and the scaled disturbance.
+
+    The sinusoids are joined from rest at their centre over ``blend``
+    (:func:`absmc.trajectories.joined`, docs/design.md §11.2), so q̇_d and q̈_d start at the
+    arm's (zero) while q_d starts at the centre, the initial offset away from q0: the
+    tracking error the controller must remove. The disturbance is scaled at the centre.
 
     Args:
         robot: The controller's model.
@@ -222,6 +234,8 @@ def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0,
         duration: Run length [s].
         trajectory: A reference of the user's (:func:`trajectory_setup`); ``None``: the
             sinusoids.
+        blend: The sinusoids' blend time [s]; ``None``: the bare sinusoids, which step
+            q̇_d at t = 0.
 
     Raises:
         ReferenceLimitError: The sinusoids or q0 would leave a joint's position limits
@@ -253,11 +267,15 @@ def track_setup(robot: Robot, seed: int = 0, duration: float = 10.0,
         else:
             sign = 1.0
         amplitude[iv], offset[iv] = a, sign * off
-    reference = SinusoidReference(amplitude, OMEGA, center=center, robot=robot)
+    sinusoids = SinusoidReference(amplitude, OMEGA, center=center, robot=robot)
     q0 = robot.integrate(center, offset)
+    reference = (sinusoids if blend is None
+                 else joined(sinusoids, center, np.zeros(robot.nv), robot, blend=blend))
     check_reference_within_limits(robot, reference, duration, q0)
     disturbance, scale = _scaled_disturbance(robot, center, seed)
-    return TrackSetup(reference, q0, amplitude, disturbance, scale, center, amplitude * OMEGA)
+    joining = "" if blend is None else f", joined from rest at the centre over {blend:g} s"
+    return TrackSetup(reference, q0, amplitude, disturbance, scale, center, amplitude * OMEGA,
+                      TrackSetup.description + joining)
 
 
 def _scaled_disturbance(robot: Robot, center: np.ndarray, seed: int

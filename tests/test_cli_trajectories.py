@@ -79,3 +79,46 @@ def test_check_prints_the_report_and_writes_the_figure(tmp_path, ur5, capsys):
     assert capsys.readouterr().out.startswith("infeasible")
     assert (tmp_path / "fast" / "feasibility.png").exists()
     assert main(["check", "ur5", str(tmp_path / "none.csv"), "--out", str(tmp_path / "n")]) == 2
+
+
+def _moving_ends_file(tmp_path, ur5):
+    """q = home + 0.3 sin(πt/4) on every joint over 4 s, 81 rows, positions only."""
+    t = np.linspace(0.0, 4.0, 81)
+    theta = ur5.q_home + 0.3 * np.sin(np.pi * t / 4)[:, None]  # the UR5's q is θ
+    path = tmp_path / "moving.csv"
+    header = ",".join(["time", *ur5.dof_joint_names])
+    np.savetxt(path, np.column_stack([t, theta]), delimiter=",", header=header, comments="",
+               fmt="%.17g")
+    return path
+
+
+@pytest.mark.slow  # each `absmc check` draws its figure: several seconds
+@pytest.mark.parametrize("extra, status, first", [
+    ([], 0, "feasible"),
+    (["--end", "exact"], 1, "infeasible: at t = 4.000 s joint 'shoulder_pan_joint' ends moving "
+                            "at -0.23562 rad/s"),
+    (["--bc", "clamped"], 1, "infeasible: at t = 0.025 s joint 'shoulder_lift_joint' needs "
+                             "torque rate"),
+    (["--bc", "clamped", "--torque-rate-limit", "none"], 0, "feasible"),
+])
+def test_check_takes_the_end_conditions_the_end_and_the_rate_limit(tmp_path, ur5, capsys,
+                                                                   extra, status, first):
+    path = _moving_ends_file(tmp_path, ur5)
+    assert main(["check", "ur5", str(path), "--out", str(tmp_path / "c"), *extra]) == status
+    out = capsys.readouterr().out
+    assert out.startswith(first)
+    assert ("torque-rate limit none" in out) == ("none" in extra)
+
+
+def test_track_refuses_a_file_that_must_end_exactly_but_ends_moving(tmp_path, ur5, capsys):
+    path = _moving_ends_file(tmp_path, ur5)
+    args = ["track", "ur5", "--trajectory", str(path), "--controller", "ndo_absmc",
+            "--out", str(tmp_path / "t")]
+    assert main([*args, "--end", "exact"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ends moving at -0.23562 rad/s" in err[0]
+    assert main([*args, "--bc", "clamped"]) == 2  # the default layer's 1000 N·m/s
+    assert "needs torque rate" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main([*args, "--bc", "periodic"])
+    assert stop.value.code == 2 and "invalid choice: 'periodic'" in capsys.readouterr().err

@@ -7,8 +7,15 @@ import pytest
 
 import absmc
 from absmc.errors import ConfigurationError
-from absmc.feasibility import check, feasibility_figure
-from absmc.trajectories import JointChart, QuinticMove, RuckigMove, SplineReference
+from absmc.feasibility import QUANTITIES, check, feasibility_figure
+from absmc.track import trajectory_setup
+from absmc.trajectories import (
+    JointChart,
+    QuinticMove,
+    RuckigMove,
+    SplineReference,
+    load_trajectory,
+)
 
 
 def shoulder_move(ur5, speed_factor: float) -> QuinticMove:
@@ -90,12 +97,12 @@ def test_continuous_joints_have_no_position_limit(kinova):
     assert (bad.violation.joint, bad.violation.quantity) == ("j2s6s200_joint_3", "position")
 
 
-def test_violations_are_in_time_order(ur5):
+def test_violations_are_by_kind_then_in_time_order(ur5):
     q1 = ur5.q_home.copy()
     q1[0], q1[4] = 4.0, 3.0
-    report = check(ur5, QuinticMove(ur5.q_home, q1, 1.0, ur5))
-    times = [v.time for v in report.violations]
-    assert times == sorted(times) and len(report.violations) >= 2
+    report = check(ur5, QuinticMove(ur5.q_home, q1, 1.0, ur5), torque_rate_limit=100.0)
+    keys = [(QUANTITIES.index(v.quantity), v.time) for v in report.violations]
+    assert keys == sorted(keys) and len({k for k, _ in keys}) >= 2
     assert report.violation == report.violations[0]
 
 
@@ -116,3 +123,96 @@ def test_check_needs_times_for_a_reference_that_never_ends(paper):
     assert check(paper, sinusoid, np.linspace(0, 2, 201)).ok
     with pytest.raises(ConfigurationError, match="payload"):
         check(paper, sinusoid, np.linspace(0, 2, 201), payload=-1.0)
+
+
+# ---------------------------------------------------------------- the run as tracked
+def _timed_csv(path, robot, t, theta):
+    """A positions-only trajectory file of joint coordinates theta (N, nv) at times t."""
+    header = ",".join(["time", *JointChart.of(robot).names])
+    np.savetxt(path, np.column_stack([t, theta]), delimiter=",", header=header, comments="",
+               fmt="%.17g")
+    return path
+
+
+def _moving_ends(tmp_path, ur5):
+    """q = home + 0.3 sin(πt/4) on every joint over 4 s, 81 rows: it starts and ends moving."""
+    t = np.linspace(0.0, 4.0, 81)
+    theta = JointChart.of(ur5).angles(ur5.q_home) + 0.3 * np.sin(np.pi * t / 4)[:, None]
+    return _timed_csv(tmp_path / "moving.csv", ur5, t, theta)
+
+
+def test_the_default_times_run_one_period_into_the_held_end(ur5):
+    report = check(ur5, shoulder_move(ur5, 0.5))
+    assert len(report.t) == 1002 and report.t[-1] == pytest.approx(1.001)
+    np.testing.assert_allclose(np.diff(report.t), 1e-3, rtol=1e-9)
+    assert np.isinf(report.torque_rate_limit)  # not asked for: not checked
+
+
+def test_the_torque_rate_is_each_periods_change_from_the_arm_at_rest(ur5, tmp_path):
+    spline = load_trajectory(_moving_ends(tmp_path, ur5), ur5, bc_type="clamped", end="exact")
+    report = check(ur5, spline, torque_rate_limit=1000.0)
+    np.testing.assert_allclose(report.tau_rate[1:], np.diff(report.tau, axis=0) / 1e-3,
+                               rtol=1e-12)
+    # before it starts the spline holds its first point: the arm holds gravity there
+    np.testing.assert_allclose(report.tau_rate[0],
+                               (report.tau[0] - ur5.gravity(spline.q_start)) / 1e-3, rtol=1e-9)
+    rate = [v for v in report.violations if v.quantity == "torque rate"]
+    assert rate and rate[0].unit == "N·m/s" and abs(rate[0].needed) > 1000.0
+    assert abs(rate[0].limit) == 1000.0 and report.torque_rate_peak.max() > 1e4
+    assert not any(v.quantity == "torque rate" for v in check(ur5, spline).violations)
+    with pytest.raises(ConfigurationError, match="torque_rate_limit"):
+        check(ur5, spline, torque_rate_limit=0.0)
+
+
+def test_a_file_that_must_end_exactly_is_refused_naming_its_end_velocity(ur5, tmp_path):
+    path = _moving_ends(tmp_path, ur5)
+    exact = trajectory_setup(ur5, load_trajectory(path, ur5, end="exact")).reference
+    report = check(ur5, exact, torque_rate_limit=1000.0)
+    v = report.violation
+    assert (v.quantity, v.time, v.unit, v.limit) == ("end velocity", 4.0, "rad/s", 0.0)
+    assert v.needed == pytest.approx(-0.3 * np.pi / 4, rel=1e-5)
+    assert report.headline().startswith(f"infeasible: at t = 4.000 s joint "
+                                        f"'shoulder_pan_joint' ends moving at {v.needed:.6g} "
+                                        "rad/s")
+    # stopped after its end (the default), the whole run is feasible: blend, file, stop
+    stopped = load_trajectory(path, ur5)
+    report = check(ur5, trajectory_setup(ur5, stopped).reference, torque_rate_limit=1000.0)
+    assert report.ok, report.text()
+    assert report.t[-1] > stopped.duration > 4.0
+    assert report.torque_rate_peak.max() < 250.0  # ≈ M · 20 rad/s³ in the stop and blend
+
+
+def test_a_refusal_names_the_files_own_violations_first_each_kind_once(ur5, tmp_path):
+    # the elbow at 1.5 × its velocity limit from the first point; the clamped ends invent a
+    # shoulder torque far over its limit (the issue's case)
+    t = np.linspace(0.0, 0.6, 31)
+    theta = np.zeros((31, 6))
+    theta[:, 2] = 1.5 * ur5.velocity_limit[2] * t
+    path = _timed_csv(tmp_path / "elbow.csv", ur5, t, theta)
+    for bc in ("clamped", "not-a-knot"):
+        ref = trajectory_setup(ur5, load_trajectory(path, ur5, bc_type=bc)).reference
+        report = check(ur5, ref, torque_rate_limit=1000.0)
+        kinds = [v.quantity for v in report.first_of_each_kind()]
+        assert kinds == [q for q in QUANTITIES if q in kinds] and len(set(kinds)) == len(kinds)
+        assert report.violation.quantity in ("position", "velocity"), bc
+        velocity = next(v for v in report.violations if v.quantity == "velocity")
+        assert velocity.joint == "elbow_joint"
+        headline = report.headline()
+        assert headline.count("needs velocity") == 1 and "\n" not in headline
+        assert headline.index("needs velocity") < headline.find("needs torque") or (
+            "needs torque" not in headline)
+        order = [QUANTITIES.index(v.quantity) for v in report.violations]
+        assert order == sorted(order)
+    assert "torque" in kinds or "torque rate" in kinds  # the model's faults still listed
+
+
+def test_a_reference_with_nan_samples_is_never_feasible(paper):
+    def q_d(t):
+        return np.array([0.1 * t, np.nan if t > 0.5 else 0.0])
+
+    ref = absmc.FunctionReference(q_d, lambda t: np.array([0.1, 0.0]), lambda t: np.zeros(2))
+    report = check(paper, ref, np.linspace(0.0, 1.0, 101))
+    assert not report.ok
+    v = report.violation
+    assert (v.joint, v.quantity) == (paper.dof_joint_names[1], "position") and np.isnan(v.needed)
+    assert v.time == pytest.approx(0.51)

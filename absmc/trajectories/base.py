@@ -251,3 +251,67 @@ def check_duration(value: float, what: str = "duration") -> float:
             and value > 0):
         raise ConfigurationError(f"{what} = {value!r} must be a finite number > 0 [s]")
     return float(value)
+
+
+class TrajectoryWarning(UserWarning):
+    """A trajectory is taken otherwise than its numbers read.
+
+    Its times shifted to start at 0, or a continuous joint turning the short way where the
+    numbers ask for a step of π or more.
+    """
+
+
+#: Most samples of a time grid sized from a duration (:func:`grid_periods`): 2²⁴, 4.7 h at
+#: 1 kHz (a run :func:`absmc.simulate` records takes at most 8 GiB: 4.1 h of a 6-joint arm).
+MAX_GRID_SAMPLES = 2**24
+
+
+def grid_periods(duration: float, dt: float) -> int:
+    """K = ⌈duration / dt⌉, the periods of a grid t_k = k dt covering [0, duration], checked.
+
+    Every time grid sized from a duration goes through here, so that no duration (a file's
+    last time, a user's ``dt``) sizes an array without a bound.
+
+    Args:
+        duration: Length to cover [s], finite, ≥ 0.
+        dt: Period [s], finite, > 0.
+
+    Raises:
+        ConfigurationError: A bad ``duration`` or ``dt``, or more than
+            :data:`MAX_GRID_SAMPLES` samples.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigurationError(f"dt = {dt!r} must be a finite number > 0 [s]")
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ConfigurationError(f"duration = {duration!r} must be a finite number ≥ 0 [s]")
+    periods = duration / dt
+    if periods >= MAX_GRID_SAMPLES:
+        raise ConfigurationError(f"{duration:g} s every {dt:g} s is {periods:.3g} samples, over "
+                                 f"the limit of {MAX_GRID_SAMPLES}: sample more coarsely (a "
+                                 "larger dt) or a shorter trajectory")
+    return int(math.ceil(periods - 1e-9))
+
+
+def short_way_steps(chart: JointChart, theta: np.ndarray) -> list[tuple[int, int, float, int]]:
+    """Where continuous joints are asked to turn by π or more between consecutive rows.
+
+    A continuous joint goes from one point to the next the short way, by the step
+    θ_k − θ_{k−1} wrapped into (−π, π] (:meth:`JointChart.path_angles`).
+
+    Args:
+        chart: The robot's joints.
+        theta: Joint coordinates (N, nv) [rad or m], as a file or a command gives them.
+
+    Returns:
+        Per continuous joint asked so at least once: (first row k, joint j, the step it
+        takes there [rad], how many rows are asked so), in joint order.
+    """
+    asked = np.diff(np.asarray(theta, dtype=float)[:, chart.circle], axis=0)
+    taken = np.arctan2(np.sin(asked), np.cos(asked))
+    off = np.abs(taken - asked) > 1e-9
+    found = []
+    for i, j in enumerate(np.flatnonzero(chart.circle)):
+        rows = np.flatnonzero(off[:, i])
+        if rows.size:
+            found.append((int(rows[0]) + 1, int(j), float(taken[rows[0], i]), int(rows.size)))
+    return found

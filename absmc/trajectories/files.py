@@ -5,73 +5,103 @@ trajectory has a time column (``t`` or ``time``, in [s]) and one column per cont
 joint, named as the joint, holding its coordinate θ in [rad] or [m] (for a continuous
 joint the angle; q = (cos θ, sin θ)). Optional columns ``<joint>.velocity`` [rad/s or m/s]
 and ``<joint>.acceleration`` [rad/s² or m/s²], for every joint or for none, give q̇ and q̈;
-without them they come from the spline's derivatives. A waypoint file is the same without
+without them they come from the spline's derivatives (end conditions from the data by
+default, docs/design.md §11.1). A waypoint file is the same without
 a time column or derivatives.
 
 **NPZ.** Arrays ``joint_names`` (n,) (strings), ``q`` (N, n) [rad or m] and, for a
 trajectory, ``t`` (N,) [s]; optionally ``v`` and ``a`` (N, n).
 
 A file is refused (:class:`TrajectoryFileError`, naming the line, or the array and row,
-and the reason) for: an unknown, locked, duplicated or missing joint column, a missing time
-column, a field that is not a number, a NaN or infinity, a time that is negative or does
-not increase, a position outside the joint's limits, fewer than two points.
+and the reason) for: what :mod:`absmc.trajectories.reading` refuses (not a regular file,
+over the size limits, not UTF-8 or not a zip of plain arrays), an unknown, locked,
+duplicated or missing joint column, a missing time column, a field that is not a number,
+a NaN or infinity, a time that is negative or does not increase, points closer in time
+than :data:`MIN_TIME_STEP` or lasting more than :data:`MAX_DURATION`, a position outside
+the joint's limits, a value beyond ±:data:`MAX_MAGNITUDE`, fewer than two points. Times
+that do not start at 0 are shifted to start there, with a :class:`TrajectoryWarning`; so
+is a continuous joint asked to turn by π or more between two points (it goes the short
+way).
 """
 
 from __future__ import annotations
 
-import csv
 import difflib
 import io
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from absmc.errors import AbsmcError, ConfigurationError, OutputError
-from absmc.trajectories.base import JointChart
+from absmc.errors import ConfigurationError, OutputError
+from absmc.trajectories.base import (
+    JointChart,
+    TrajectoryReference,
+    TrajectoryWarning,
+    short_way_steps,
+)
+from absmc.trajectories.reading import TrajectoryFileError, read_csv, read_npz
 from absmc.trajectories.spline import SplineReference
+from absmc.trajectories.stopping import STOP_MAX_ACCELERATION, STOP_MAX_JERK, stopped
 
 #: Header names accepted for the time column (any case).
 TIME_COLUMNS = ("t", "time")
 #: Suffixes of the derivative columns of a CSV file.
 VELOCITY_SUFFIX, ACCELERATION_SUFFIX = ".velocity", ".acceleration"
-#: Largest file read [bytes].
-MAX_FILE_BYTES = 512 * 2**20
+#: What follows a file's last point (docs/design.md §11.3): a smooth stop to rest, or nothing.
+END_MODES = ("stop", "exact")
+#: Closest two points may be in time [s] (1 µs; no controller samples so finely).
+MIN_TIME_STEP = 1e-6
+#: Longest time from a file's first point to its last [s] (a day).
+MAX_DURATION = 86_400.0
+#: Largest |θ|, |θ̇|, |θ̈| in a file [rad, rad/s, rad/s² or m, m/s, m/s²]: far past any arm,
+#: and small enough that the model's products of them stay finite.
+MAX_MAGNITUDE = 1e9
 
 
-class TrajectoryFileError(AbsmcError, ValueError):
-    """A trajectory or waypoint file is refused.
-
-    Attributes:
-        path: The file.
-        where: ``"line 7"``, ``"array 'q' row 3"``, ... or ``None`` for the whole file.
-        reason: What is wrong there.
-    """
-
-    def __init__(self, path, where: str | None, reason: str):
-        self.path, self.where, self.reason = Path(path), where, reason
-        super().__init__(f"{path}: {where}: {reason}" if where else f"{path}: {reason}")
-
-
-def load_trajectory(path, robot, *, bc_type: str = "clamped") -> SplineReference:
+def load_trajectory(path, robot, *, bc_type: str = "not-a-knot", end: str = "stop",
+                    max_acceleration: float = STOP_MAX_ACCELERATION,
+                    max_jerk: float = STOP_MAX_JERK) -> TrajectoryReference:
     """A timed trajectory from a CSV or NPZ file, as a :class:`SplineReference`.
+
+    The spline's end conditions and what follows the last point are docs/design.md
+    §11.1 and §11.3.
 
     Args:
         path: A ``.csv`` or ``.npz`` file (module docstring for the layout).
         robot: The robot whose controlled joints the columns name.
-        bc_type: End conditions of the spline when the file has no derivatives.
+        bc_type: End conditions of the spline when the file has no derivatives:
+            ``"not-a-knot"`` (derivatives from the data), ``"natural"`` or ``"clamped"``
+            (at rest at the first and last point).
+        end: ``"stop"``: a file that ends moving is brought smoothly to rest after its
+            last point (:func:`~absmc.trajectories.stopped`); ``"exact"``: it ends at its
+            last point and holds it (:func:`absmc.feasibility.check` refuses it if it ends
+            moving).
+        max_acceleration: Deceleration limit of the stop [rad/s² or m/s²].
+        max_jerk: Jerk limit of the stop [rad/s³ or m/s³].
+
+    Returns:
+        The :class:`SplineReference`, or, with ``end="stop"`` and a file that ends moving,
+        the :class:`~absmc.trajectories.StoppedReference` of it.
 
     Raises:
         TrajectoryFileError: The file is refused; the message names where and why.
-        ConfigurationError: An unknown ``bc_type``, or the robot has a joint of more than
-            one degree of freedom.
+        ConfigurationError: An unknown ``bc_type`` or ``end``, a bad stop limit, or the
+            robot has a joint of more than one degree of freedom.
     """
+    if end not in END_MODES:
+        raise ConfigurationError(f"end = {end!r}: expected one of {', '.join(END_MODES)}")
     table = _read(path, robot, timed=True)
     chart = JointChart.of(robot)
     if table.velocity is None:
-        return SplineReference(table.t, chart.configs(table.q), robot, bc_type)
-    return SplineReference(table.t, chart.configs(table.q), robot, velocities=table.velocity,
-                           accelerations=table.acceleration)
+        spline = SplineReference(table.t, chart.configs(table.q), robot, bc_type)
+    else:
+        spline = SplineReference(table.t, chart.configs(table.q), robot,
+                                 velocities=table.velocity, accelerations=table.acceleration)
+    if end == "exact":
+        return spline
+    return stopped(spline, robot, max_acceleration=max_acceleration, max_jerk=max_jerk)
 
 
 def load_waypoints(path, robot) -> np.ndarray:
@@ -146,15 +176,12 @@ class _Table(NamedTuple):
 
 
 def _read(path, robot, *, timed: bool) -> _Table:
-    """Read and check a CSV or NPZ trajectory (``timed``) or waypoint file."""
+    """Read and check a CSV or NPZ trajectory (``timed``) or waypoint file.
+
+    Warns (:class:`TrajectoryWarning`) when the times are shifted to start at 0 and when a
+    continuous joint is asked to turn by π or more between two points.
+    """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise TrajectoryFileError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    if size > MAX_FILE_BYTES:
-        raise TrajectoryFileError(path, None, f"{size} bytes, over the limit of "
-                                  f"{MAX_FILE_BYTES} bytes")
     chart = JointChart.of(robot)
     suffix = path.suffix.lower()
     if suffix == ".csv":
@@ -171,7 +198,24 @@ def _read(path, robot, *, timed: bool) -> _Table:
     if problem is not None:
         row, key, reason = problem
         raise TrajectoryFileError(path, locate(row, key), reason)
+    _warn_short_way(table, chart, path, locate)
+    if timed and table.t[0] != 0.0:
+        warnings.warn(TrajectoryWarning(f"{path}: times start at {table.t[0]:.17g} s: shifted "
+                                        "to start at 0 s"), stacklevel=3)
+        table = table._replace(t=table.t - table.t[0])
     return table
+
+
+def _warn_short_way(table: _Table, chart: JointChart, path: Path, locate) -> None:
+    """Warn for each continuous joint that the file asks to turn by π or more at once."""
+    for k, j, taken, count in short_way_steps(chart, table.q):
+        asked = table.q[k, j] - table.q[k - 1, j]
+        more = f" (and at {count - 1} more points)" if count > 1 else ""
+        warnings.warn(TrajectoryWarning(
+            f"{path}: {locate(k, 'q')}: continuous joint {chart.names[j]!r} is asked to turn "
+            f"{asked:+.4g} rad from the previous point{more}; it goes the short way, "
+            f"{taken:+.4g} rad: for more than half a turn, add points less than π apart"),
+            stacklevel=4)
 
 
 def _assemble(columns: dict[str, np.ndarray], robot, chart: JointChart, timed: bool, path,
@@ -222,37 +266,34 @@ def _first_problem(table: _Table, robot, chart: JointChart):
     """(row, array key, reason) of the first bad point, or ``None``.
 
     Per point, in this order: a NaN or infinity, a negative time, a time that does not
-    increase, a position outside the limits (bounded joints; 1e-12 of slack).
+    increase, one less than :data:`MIN_TIME_STEP` after the previous point or more than
+    :data:`MAX_DURATION` after the first, a position outside the limits (bounded joints;
+    1e-12 of slack), a value beyond ±:data:`MAX_MAGNITUDE`.
     """
     names = chart.names
+    values = (("q", table.q, ""), ("v", table.velocity, " velocity"),
+              ("a", table.acceleration, " acceleration"))
+    values = [(key, arr, what) for key, arr, what in values if arr is not None]
     checks = []  # (bad rows (N,), array key, reason of a bad row k)
-
-    def per_joint(bad: np.ndarray, key: str, describe) -> None:
-        """A check of an (N, nv) mask; the reason names the first joint at fault."""
-        def reason(k):
-            j = int(np.flatnonzero(bad[k])[0])
-            return describe(k, j)
-        checks.append((bad.any(axis=1), key, reason))
-
     t = table.t
     if t is not None:
         checks.append((~np.isfinite(t), "t", lambda k: f"time is {t[k]}"))
-    for key, arr, what in (("q", table.q, ""), ("v", table.velocity, " velocity"),
-                           ("a", table.acceleration, " acceleration")):
-        if arr is not None:
-            per_joint(~np.isfinite(arr), key,
-                      lambda k, j, arr=arr, what=what: f"joint {names[j]!r}{what} is {arr[k, j]}")
+    for key, arr, what in values:
+        checks.append(_per_joint(~np.isfinite(arr), key, lambda k, j, arr=arr, what=what:
+                                 f"joint {names[j]!r}{what} is {arr[k, j]}"))
     if t is not None:
-        checks.append((t < 0, "t", lambda k: f"time {t[k]:g} s is negative"))
-        checks.append((np.concatenate([[False], ~(t[1:] > t[:-1])]), "t",
-                       lambda k: f"non-increasing time: {t[k]:.17g} s after {t[k - 1]:.17g} s "
-                                 "on the previous point"))
+        checks += _time_checks(t)
     lo = robot.lower_position_limit[chart.q_index]
     hi = robot.upper_position_limit[chart.q_index]
     bounded = ~chart.circle & (hi > lo)  # lower == upper: no limit
-    per_joint(bounded & ((table.q < lo - 1e-12) | (table.q > hi + 1e-12)), "q",
-              lambda k, j: f"joint {names[j]!r} at {table.q[k, j]:.6g} {chart.unit(j)} is "
-                           f"outside its limits [{lo[j]:.6g}, {hi[j]:.6g}] {chart.unit(j)}")
+    checks.append(_per_joint(
+        bounded & ((table.q < lo - 1e-12) | (table.q > hi + 1e-12)), "q",
+        lambda k, j: f"joint {names[j]!r} at {table.q[k, j]:.6g} {chart.unit(j)} is outside "
+                     f"its limits [{lo[j]:.6g}, {hi[j]:.6g}] {chart.unit(j)}"))
+    for key, arr, what in values:
+        checks.append(_per_joint(np.abs(arr) > MAX_MAGNITUDE, key, lambda k, j, arr=arr,
+                                 what=what: f"joint {names[j]!r}{what} is {arr[k, j]:.6g}, "
+                                            f"beyond ±{MAX_MAGNITUDE:g}: not an arm's"))
     first, found = len(table.q), None
     for rows, key, reason in checks:
         hits = np.flatnonzero(rows)
@@ -261,92 +302,83 @@ def _first_problem(table: _Table, robot, chart: JointChart):
     return None if found is None else (first, found[0], found[1](first))
 
 
+def _per_joint(bad: np.ndarray, key: str, describe):
+    """The check of an (N, nv) mask; its reason names the first joint at fault."""
+    return bad.any(axis=1), key, lambda k: describe(k, int(np.flatnonzero(bad[k])[0]))
+
+
+def _time_checks(t: np.ndarray) -> list:
+    """The checks of the times t (N,) [s] after their finiteness, in order."""
+    with np.errstate(all="ignore"):  # inf − inf: those rows fail the finiteness check first
+        step = np.concatenate([[np.inf], np.diff(t)])
+        span = t - t[0]
+    return [(t < 0, "t", lambda k: f"time {t[k]:g} s is negative"),
+            (~(step > 0), "t", lambda k: f"non-increasing time: {t[k]:.17g} s after "
+                                         f"{t[k - 1]:.17g} s on the previous point"),
+            (step < MIN_TIME_STEP, "t",
+             lambda k: f"time {t[k]:.17g} s is {step[k]:.3g} s after the previous point: "
+                       f"points closer than {MIN_TIME_STEP:g} s are refused (no controller "
+                       "samples so finely, and the spline's acceleration grows as 1/Δt²)"),
+            (span > MAX_DURATION, "t",
+             lambda k: f"time {t[k]:.6g} s is {span[k]:.6g} s after the first point: a "
+                       f"trajectory lasts at most {MAX_DURATION:g} s (a day)")]
+
+
 def _read_csv(path: Path):
     """The named columns of a CSV file, where its header is, and the line of each row."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrajectoryFileError(path, None, f"cannot read: {exc}") from None
-    header, header_line, rows, lines = None, 0, [], []
-    for fields in (reader := csv.reader(io.StringIO(text))):
-        fields = [f.strip() for f in fields]
-        if not any(fields) or fields[0].startswith("#"):
-            continue
-        if header is None:
-            header, header_line = fields, reader.line_num
-            continue
-        if len(fields) != len(header):
-            raise TrajectoryFileError(path, f"line {reader.line_num}", f"{len(fields)} fields "
-                                      f"but the header (line {header_line}) has {len(header)}")
-        try:
-            rows.append([float(f) for f in fields])
-        except ValueError:
-            bad = next(i for i, f in enumerate(fields) if not _is_number(f))
-            raise TrajectoryFileError(path, f"line {reader.line_num}", f"column "
-                                      f"{header[bad]!r}: {fields[bad]!r} is not a number"
-                                      ) from None
-        lines.append(reader.line_num)
-    if header is None:
-        raise TrajectoryFileError(path, None, "empty: no header line")
-    where = f"line {header_line} (header)"
+    table = read_csv(path)
+    where = f"line {table.header_line} (header)"
+    header = table.header
     duplicated = [n for i, n in enumerate(header) if n in header[:i]]
     if duplicated:
         raise TrajectoryFileError(path, where, f"column {duplicated[0]!r} appears twice")
-    data = np.array(rows, dtype=float).reshape(len(rows), len(header))
-    return ({name: data[:, i] for i, name in enumerate(header)}, where,
-            lambda row, key: f"line {lines[row]}")
-
-
-def _is_number(text: str) -> bool:
-    """Whether ``float(text)`` succeeds."""
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    return ({name: table.data[:, i] for i, name in enumerate(header)}, where,
+            lambda row, key: f"line {table.lines[row]}")
 
 
 def _read_npz(path: Path, timed: bool):
     """The named columns of an NPZ file, where its names are, and the array row of a row."""
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError) as exc:
-        raise TrajectoryFileError(path, None, f"cannot read as NPZ: {exc}") from None
+    keys = ("t", "q", "v", "a", "joint_names") if timed else ("q", "joint_names")
+    arrays = read_npz(path, keys)
     for key in ("t", "q", "joint_names") if timed else ("q", "joint_names"):
         if key not in arrays:
             raise TrajectoryFileError(path, None, f"no array {key!r} (it has "
                                       f"{', '.join(sorted(arrays)) or 'none'})")
-    extra = sorted(set(arrays) - {"t", "q", "v", "a", "joint_names"} if timed
-                   else set(arrays) - {"q", "joint_names"})
-    if extra:
-        raise TrajectoryFileError(path, f"array {extra[0]!r}", "unknown array (a "
-                                  + ("trajectory has t, q, v, a, joint_names)" if timed else
-                                     "waypoint file has q, joint_names)"))
-    names = arrays["joint_names"]
-    if names.ndim != 1 or names.dtype.kind not in "US":
-        raise TrajectoryFileError(path, "array 'joint_names'", "must be a vector of strings")
-    names = [str(n) for n in names]
-    where = "array 'joint_names'"
-    duplicated = [n for i, n in enumerate(names) if n in names[:i]]
-    if duplicated:
-        raise TrajectoryFileError(path, where, f"joint {duplicated[0]!r} appears twice")
-    rows = arrays["q"].shape[0] if arrays["q"].ndim else 0
+    names = _joint_names(path, arrays["joint_names"])
+    q = arrays["q"]
+    rows = q.shape[0] if q.ndim == 2 else "N"
     columns = {}
-    for key, suffix in (("t", None), ("q", ""), ("v", VELOCITY_SUFFIX),
+    for key, suffix in (("q", ""), ("t", None), ("v", VELOCITY_SUFFIX),
                         ("a", ACCELERATION_SUFFIX)):
         if key not in arrays:
             continue
         arr = arrays[key]
         shape = (rows,) if suffix is None else (rows, len(names))
         if arr.dtype.kind not in "fiu" or arr.shape != shape:
+            shown = str(shape).replace("'", "")
             raise TrajectoryFileError(path, f"array {key!r}", f"{arr.dtype} of shape "
-                                      f"{arr.shape}: expected numbers of shape {shape}"
-                                      + ("" if suffix is None else
+                                      f"{arr.shape}: expected real numbers of shape {shown}"
+                                      + (", one per row of q" if suffix is None else
                                          ", one column per entry of joint_names"))
         arr = arr.astype(float)
         if suffix is None:
             columns["t"] = arr
         else:
             columns.update({n + suffix: arr[:, j] for j, n in enumerate(names)})
-    return columns, where, lambda row, key: f"array {key!r} row {row}"
+    return columns, "array 'joint_names'", lambda row, key: f"array {key!r} row {row}"
+
+
+def _joint_names(path: Path, names: np.ndarray) -> list[str]:
+    """An NPZ's ``joint_names`` as strings (bytes decoded as UTF-8), each once."""
+    where = "array 'joint_names'"
+    if names.ndim != 1 or names.dtype.kind not in "US" or not names.size:
+        raise TrajectoryFileError(path, where, f"{names.dtype} of shape {names.shape}: must "
+                                  "be a vector of strings, one per column of q")
+    try:
+        names = [n.decode("utf-8") if isinstance(n, bytes) else str(n) for n in names.tolist()]
+    except UnicodeDecodeError as exc:
+        raise TrajectoryFileError(path, where, f"not UTF-8 text: {exc}") from None
+    duplicated = [n for i, n in enumerate(names) if n in names[:i]]
+    if duplicated:
+        raise TrajectoryFileError(path, where, f"joint {duplicated[0]!r} appears twice")
+    return names

@@ -1,4 +1,4 @@
-"""Timed waypoints: a C² spline through (t_i, q_i)."""
+"""Timed waypoints: a C² spline through (t_i, q_i), its end conditions (docs/design.md §11.1)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import numpy as np
 from absmc.errors import ConfigurationError, NonFiniteError, ShapeError
 from absmc.trajectories.base import CurveReference, JointChart, check_configs
 
-#: scipy's end conditions that :class:`SplineReference` offers.
-BOUNDARY_CONDITIONS = ("clamped", "natural")
+#: scipy's end conditions that :class:`SplineReference` offers (docs/design.md §11.1); the
+#: first is the default: derivatives from the data, nothing forced at the ends.
+BOUNDARY_CONDITIONS = ("not-a-knot", "natural", "clamped")
 
 
 class SplineReference(CurveReference):
@@ -19,17 +20,21 @@ class SplineReference(CurveReference):
     way round); q_d(t) is the configuration of θ(t).
 
     Without derivatives θ(t) is scipy's cubic spline (``CubicSpline``): C², through every
-    waypoint, with ``"clamped"`` ends (θ̇ = 0 at t_0 and t_N) or ``"natural"`` ends
-    (θ̈ = 0 there). With velocities and accelerations at the waypoints it is the piecewise
-    quintic that matches θ, θ̇, θ̈ at each of them (scipy's ``BPoly.from_derivatives``), C²
-    as well. Before t_0 the reference holds q_0, after t_N it holds q_N (q̇_d = q̈_d = 0;
-    with natural ends or given end velocities q̇_d steps there).
+    waypoint, with end conditions (docs/design.md §11.1) ``"not-a-knot"`` (the default:
+    θ⃛ continuous at t_1 and t_{N−1}, so the end derivatives follow the data),
+    ``"natural"`` (θ̈ = 0 at t_0 and t_N) or ``"clamped"`` (θ̇ = 0 there: for data that
+    really starts and ends at rest). With velocities and accelerations at the waypoints it
+    is the piecewise quintic that matches θ, θ̇, θ̈ at each of them (scipy's
+    ``BPoly.from_derivatives``), C² as well. Before t_0 the reference holds q_0, after t_N
+    it holds q_N (q̇_d = q̈_d = 0; unless the ends are at rest q̇_d or q̈_d steps there:
+    :func:`~absmc.trajectories.stopped` appends a smooth stop).
 
     Args:
         times: t_i [s], strictly increasing (N ≥ 2).
         positions: q_i (N, nq).
         robot: The robot (continuous joints, nq ≠ nv); ``None``: plain vectors.
-        bc_type: ``"clamped"`` or ``"natural"`` (without derivatives only).
+        bc_type: ``"not-a-knot"``, ``"natural"`` or ``"clamped"`` (without derivatives
+            only).
         velocities: θ̇_i (N, nv) [rad/s or m/s], with ``accelerations``; optional.
         accelerations: θ̈_i (N, nv) [rad/s² or m/s²], with ``velocities``; optional.
 
@@ -40,7 +45,7 @@ class SplineReference(CurveReference):
             one of velocities and accelerations.
     """
 
-    def __init__(self, times, positions, robot=None, bc_type: str = "clamped", *,
+    def __init__(self, times, positions, robot=None, bc_type: str = "not-a-knot", *,
                  velocities=None, accelerations=None):
         from scipy.interpolate import BPoly, CubicSpline
 
