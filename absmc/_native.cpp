@@ -621,8 +621,8 @@ PyTypeObject PlantType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 // torque and disturbance as generalised force or actuator control, MuJoCo's steps, the state
 // read back and checked. The arithmetic is the Python loop's (absmc/simulate.py and
 // absmc/plants/mujoco.py), term for term. MuJoCo is reached through the C addresses of
-// mj_step and of its log-handler hooks that the Python side finds in the mujoco package's
-// library: no MuJoCo header or library is needed to build this module.
+// mj_step and of its thread-local log-handler hook that the Python side finds in the mujoco
+// package's library: no MuJoCo header or library is needed to build this module.
 
 // MuJoCo's mjLogMessage (mjtype.h, MuJoCo 4): what its log handler receives.
 struct MjLogMessage {
@@ -638,18 +638,24 @@ struct MjLogMessage {
 using MjLogHandler = void (*)(const MjLogMessage*);
 using MjStep = void (*)(const void*, void*);
 using MjSetTlsLogHandler = MjLogHandler (*)(MjLogHandler);
-using MjGetGlobalLogHandler = MjLogHandler (*)();
-constexpr int MJ_LOG_ERROR = 3;
+constexpr int MJ_LOG_WARNING = 2, MJ_LOG_ERROR = 3;
 
 // A MuJoCo error (mju_error) inside mj_step returns to mujoco_steps by longjmp, as the mujoco
 // package's own bindings do: MuJoCo's default would print the error and exit the process.
+// A warning goes to the thread's handler in place (absmc/plants/mujoco_log.py's, which keeps
+// it), never to MuJoCo's default one (which appends it to MUJOCO_LOG.TXT in the working
+// directory), and sets mj_warned: the period ends refused. Info and debug messages are dropped.
 thread_local std::jmp_buf mj_jump;
 thread_local char mj_error_text[1100];
 thread_local MjLogHandler mj_forward = nullptr;
+thread_local bool mj_warned = false;
 
 void on_mujoco_log(const MjLogMessage* msg) {
-  if (msg->level != MJ_LOG_ERROR) {  // warnings and the rest: to the handler in place
-    if (mj_forward != nullptr) mj_forward(msg);
+  if (msg->level != MJ_LOG_ERROR) {
+    if (msg->level == MJ_LOG_WARNING) {
+      mj_warned = true;
+      if (mj_forward != nullptr) mj_forward(msg);
+    }
     return;
   }
   std::snprintf(mj_error_text, sizeof(mj_error_text), "%s%s%s",
@@ -661,7 +667,6 @@ void on_mujoco_log(const MjLogMessage* msg) {
 struct MujocoFunctions {
   MjStep step;
   MjSetTlsLogHandler set_tls;
-  MjGetGlobalLogHandler get_global;
 };
 
 // ``n`` MuJoCo steps; false after a MuJoCo error (its text in mj_error_text). No object in this
@@ -669,7 +674,7 @@ struct MujocoFunctions {
 bool mujoco_steps(const MujocoFunctions& f, const void* m, void* d, int n) {
   const MjLogHandler previous = f.set_tls(&on_mujoco_log);
   const MjLogHandler forward = mj_forward;
-  mj_forward = previous != nullptr ? previous : f.get_global();
+  mj_forward = previous;
   bool ok = true;
   if (setjmp(mj_jump) == 0) {
     for (int i = 0; i < n; ++i) f.step(m, d);
@@ -689,8 +694,8 @@ enum LoopBuffer {
   L_QPOS, L_QVEL, L_QFRC_APPLIED, L_CTRL, L_QFRC_ACTUATOR, L_WARNINGS,
   // index maps (int64): controller q index and qpos address of the plain joints, of the
   // continuous joints (cos index; sin is next), MuJoCo dof of each velocity, the joints with
-  // a torque actuator and their ctrl index, the warnings of a bad state
-  L_PLAIN_Q, L_PLAIN_ADR, L_COS_Q, L_CONT_ADR, L_DOF, L_MOTOR_JOINT, L_MOTOR_CTRL, L_BAD_STATE,
+  // a torque actuator and their ctrl index, the warning counts that end the run (all)
+  L_PLAIN_Q, L_PLAIN_ADR, L_COS_Q, L_CONT_ADR, L_DOF, L_MOTOR_JOINT, L_MOTOR_CTRL, L_WATCHED,
   // the plant's ranges (nv): 1/(gear·gain), ctrl range, gain, force range, gear, actuator
   // force range
   L_INV_SCALE, L_CTRL_LO, L_CTRL_HI, L_GAIN, L_FORCE_LO, L_FORCE_HI, L_GEAR, L_ACT_LO, L_ACT_HI,
@@ -712,7 +717,11 @@ enum LoopBuffer {
 };
 
 // Why run() returned (absmc/plants/mujoco_loop.py's names).
-enum LoopStop { DONE, PYTHON_SAMPLE, FAULTED, DIVERGED, MUJOCO_ERROR, BAD_TORQUE };
+enum LoopStop { DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE };
+
+// Largest |applied − sent| of an actuator's torque, relative to |sent| + 1 N·m
+// (absmc/plants/mujoco.py's APPLIED_TOLERANCE).
+constexpr double APPLIED_TOLERANCE = 1e-9;
 
 struct MujocoLoopObject {
   PyObject_HEAD
@@ -726,7 +735,7 @@ struct MujocoLoopObject {
   std::vector<bool>* held;
   void* buf[N_LOOP_BUFFERS];
   Py_ssize_t len[N_LOOP_BUFFERS];  // items of each buffer (0 for None)
-  Py_ssize_t nq, nv, rows, substeps, n_plain, n_cont, n_motor, n_bad, cs_applied, ss_fault;
+  Py_ssize_t nq, nv, rows, substeps, n_plain, n_cont, n_motor, n_watched, cs_applied, ss_fault;
   bool feed_applied, limited;
   double velocity_bound;
 };
@@ -784,7 +793,7 @@ bool loop_check(MujocoLoopObject* self) {
                      (self->buf[L_REC_P] == nullptr) == (self->buf[L_REC_BETA] == nullptr) &&
                      (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr) &&
                      self->len[L_MOTOR_JOINT] == self->n_motor &&
-                     self->len[L_COS_Q] == self->n_cont && self->len[L_BAD_STATE] == self->n_bad;
+                     self->len[L_COS_Q] == self->n_cont && self->len[L_WATCHED] == self->n_watched;
   auto within = [&](int which, Py_ssize_t n, Py_ssize_t bound) {
     const std::int64_t* x = loop_buf<std::int64_t>(self, which);
     for (Py_ssize_t i = 0; i < n; ++i)
@@ -797,7 +806,7 @@ bool loop_check(MujocoLoopObject* self) {
       !within(L_COS_Q, self->n_cont, nq - 1) || !within(L_CONT_ADR, self->n_cont, nqpos) ||
       !within(L_DOF, nv, nqvel) || !within(L_MOTOR_JOINT, self->n_motor, nv) ||
       !within(L_MOTOR_CTRL, self->n_motor, self->len[L_CTRL]) ||
-      !within(L_BAD_STATE, self->n_bad, self->len[L_WARNINGS]) ||
+      !within(L_WATCHED, self->n_watched, self->len[L_WARNINGS]) ||
       self->n_plain + 2 * self->n_cont != nq) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: inconsistent index maps");
     return false;
@@ -806,21 +815,21 @@ bool loop_check(MujocoLoopObject* self) {
 }
 
 // MujocoLoop(step, functions, mj_model, mj_data, addresses, buffers, sizes, velocity_bound):
-// ``functions`` the C addresses (mj_step, _mjPRIVATE_setTlsLogHandler,
-// _mjPRIVATE_getGlobalLogHandler); ``addresses`` those of the mjModel and mjData;
+// ``functions`` the C addresses (mj_step, _mjPRIVATE_setTlsLogHandler); ``addresses`` those
+// of the mjModel and mjData;
 // ``buffers`` a tuple in LoopBuffer's order; ``sizes`` (rows, substeps, feed_applied,
 // limited, cs_applied, ss_fault): samples recorded, MuJoCo steps per period, whether the
 // observer takes the applied τ after a clipped period, whether the plant has ranges, and
 // the indices of the applied-torque flag in cs and of the fault in ss.
 int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   PyObject *step_o, *model_o, *data_o, *buffers_o;
-  unsigned long long fn_step, fn_set, fn_get, m_addr, d_addr;
+  unsigned long long fn_step, fn_set, m_addr, d_addr;
   Py_ssize_t rows, substeps, cs_applied, ss_fault;
   int feed, limited;
   double bound;
-  if (!PyArg_ParseTuple(args, "O!(KKK)OO(KK)O!(nnppnn)d", &StepType, &step_o, &fn_step, &fn_set,
-                        &fn_get, &model_o, &data_o, &m_addr, &d_addr, &PyTuple_Type, &buffers_o,
-                        &rows, &substeps, &feed, &limited, &cs_applied, &ss_fault, &bound))
+  if (!PyArg_ParseTuple(args, "O!(KK)OO(KK)O!(nnppnn)d", &StepType, &step_o, &fn_step, &fn_set,
+                        &model_o, &data_o, &m_addr, &d_addr, &PyTuple_Type, &buffers_o, &rows,
+                        &substeps, &feed, &limited, &cs_applied, &ss_fault, &bound))
     return -1;
   if (self->step != nullptr) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.MujocoLoop is initialised once");
@@ -831,7 +840,7 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: the Step was not initialised");
     return -1;
   }
-  if (fn_step == 0 || fn_set == 0 || fn_get == 0 || m_addr == 0 || d_addr == 0 || rows < 2 ||
+  if (fn_step == 0 || fn_set == 0 || m_addr == 0 || d_addr == 0 || rows < 2 ||
       substeps < 1 || PyTuple_GET_SIZE(buffers_o) != N_LOOP_BUFFERS) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: bad addresses or sizes");
     return -1;
@@ -845,8 +854,7 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   self->m = reinterpret_cast<const void*>(static_cast<std::uintptr_t>(m_addr));
   self->d = reinterpret_cast<void*>(static_cast<std::uintptr_t>(d_addr));
   self->f = {reinterpret_cast<MjStep>(static_cast<std::uintptr_t>(fn_step)),
-             reinterpret_cast<MjSetTlsLogHandler>(static_cast<std::uintptr_t>(fn_set)),
-             reinterpret_cast<MjGetGlobalLogHandler>(static_cast<std::uintptr_t>(fn_get))};
+             reinterpret_cast<MjSetTlsLogHandler>(static_cast<std::uintptr_t>(fn_set))};
   self->views = new std::vector<Py_buffer>(N_LOOP_BUFFERS);
   self->held = new std::vector<bool>(N_LOOP_BUFFERS, false);
   for (int k = 0; k < N_LOOP_BUFFERS; ++k) {
@@ -858,7 +866,7 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
     if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
       return -1;  // loop_dealloc releases what was taken
     (*self->held)[k] = true;
-    const char code = k == L_WARNINGS ? 'i' : (k >= L_PLAIN_Q && k <= L_BAD_STATE ? 'q' : 'd');
+    const char code = k == L_WARNINGS ? 'i' : (k >= L_PLAIN_Q && k <= L_WATCHED ? 'q' : 'd');
     if (!holds(view, code)) {
       PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d has the wrong type",
                    k);
@@ -875,7 +883,7 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   self->n_plain = self->len[L_PLAIN_Q];
   self->n_cont = self->len[L_CONT_ADR];
   self->n_motor = self->len[L_MOTOR_CTRL];
-  self->n_bad = self->len[L_BAD_STATE];
+  self->n_watched = self->len[L_WATCHED];
   self->cs_applied = cs_applied;
   self->ss_fault = ss_fault;
   self->feed_applied = feed != 0;
@@ -911,8 +919,8 @@ bool loop_saturate(const MujocoLoopObject* self, const double* tau, double* out)
 }
 
 // The plant's state from MuJoCo's (qpos, qvel) (MujocoPlant._read_state) and whether it is
-// good: no bad-state warning from MuJoCo, finite, every |q̇_i| within the bound
-// (MujocoPlant._check's tests).
+// good: no MuJoCo warning counted, finite, every |q̇_i| within the bound (MujocoPlant._check's
+// tests).
 bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
   const double *qpos = loop_buf<double>(self, L_QPOS), *qvel = loop_buf<double>(self, L_QVEL);
   const std::int64_t *plain_q = loop_buf<std::int64_t>(self, L_PLAIN_Q),
@@ -920,7 +928,7 @@ bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
                      *cos_q = loop_buf<std::int64_t>(self, L_COS_Q),
                      *cont_adr = loop_buf<std::int64_t>(self, L_CONT_ADR),
                      *dof = loop_buf<std::int64_t>(self, L_DOF),
-                     *bad = loop_buf<std::int64_t>(self, L_BAD_STATE);
+                     *watched = loop_buf<std::int64_t>(self, L_WATCHED);
   for (Py_ssize_t i = 0; i < self->n_plain; ++i) q[plain_q[i]] = qpos[plain_adr[i]];
   for (Py_ssize_t i = 0; i < self->n_cont; ++i) {
     const double theta = qpos[cont_adr[i]];
@@ -929,8 +937,8 @@ bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
   }
   for (Py_ssize_t i = 0; i < self->nv; ++i) v[i] = qvel[dof[i]];
   const int* warnings = loop_buf<int>(self, L_WARNINGS);
-  for (Py_ssize_t i = 0; i < self->n_bad; ++i)
-    if (warnings[bad[i]] != 0) return false;
+  for (Py_ssize_t i = 0; i < self->n_watched; ++i)
+    if (warnings[watched[i]] != 0) return false;
   double qq = 0.0;
   for (Py_ssize_t i = 0; i < self->nq; ++i) qq += q[i] * q[i];
   bool ok = std::isfinite(qq);
@@ -956,8 +964,10 @@ void loop_momentum(const MujocoLoopObject* self, const double* v, double* p, dou
 // MujocoLoop.run(k0, k1, clipped) -> (k, stop, clipped, violations, saturated): samples and
 // periods k0 … k1 − 1, from the plant's state buffers. ``stop`` (LoopStop) says where k is:
 // DONE, k = k1; PYTHON_SAMPLE, sample k is for the Python loop (the Step refused it, nothing
-// of it committed); FAULTED, sample k recorded and the safety layer faulted; DIVERGED, period
-// k's end state is bad (in the plant's buffers); MUJOCO_ERROR, MuJoCo stopped in period k
+// of it committed); FAULTED, sample k recorded and the safety layer faulted; BAD_PERIOD,
+// period k ran but its end state is bad or MuJoCo warned in it (the state in the plant's
+// buffers) or an actuator's torque (read back) is not the one sent; MUJOCO_ERROR, MuJoCo
+// stopped in period k
 // (MujocoLoop.error says why); BAD_TORQUE, the Step committed a non-finite τ at sample k.
 // ``clipped``: whether the last period clipped τ and the observer takes the applied τ;
 // ``violations``: clipped periods among those run; ``saturated``: whether the last one clipped.
@@ -1044,6 +1054,7 @@ PyObject* loop_run(MujocoLoopObject* self, PyObject* const* args, Py_ssize_t nar
       force[i] = 0.0;
     }
     bool stepped = true;
+    mj_warned = false;
     if (d_mean == nullptr) {
       for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i];
       stepped = mujoco_steps(self->f, self->m, self->d, static_cast<int>(ns));
@@ -1058,12 +1069,15 @@ PyObject* loop_run(MujocoLoopObject* self, PyObject* const* args, Py_ssize_t nar
       stop = MUJOCO_ERROR;
       break;
     }
-    const bool good = loop_read_state(self, q, v);
+    bool good = loop_read_state(self, q, v) && !mj_warned;
     std::copy(out, out + nv, applied);
-    for (Py_ssize_t j = 0; j < self->n_motor; ++j)
-      applied[motor_joint[j]] = qfrc_actuator[dof[motor_joint[j]]];
+    for (Py_ssize_t j = 0; j < self->n_motor; ++j) {  // what MuJoCo applied (MujocoPlant.advance)
+      const std::int64_t i = motor_joint[j];
+      applied[i] = qfrc_actuator[dof[i]];
+      good = good && std::abs(applied[i] - out[i]) <= APPLIED_TOLERANCE * (std::abs(out[i]) + 1.0);
+    }
     if (!good) {
-      stop = DIVERGED;
+      stop = BAD_PERIOD;
       break;
     }
     if (self->limited) {

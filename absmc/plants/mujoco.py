@@ -30,13 +30,16 @@ angle θ (θ = atan2(sin, cos) at reset); q̇ is MuJoCo's qvel in the controller
 **Torque.** Over a period τ (after the plant's limits) is held: on a joint driven by a
 torque actuator (``motor``, or ``general`` with fixed gain and no bias), ctrl = τ / (gear ·
 gain), and MuJoCo's ctrl range, force range and the joint's actuator force range clip it;
-the applied torque is read back from ``qfrc_actuator``. On any other controlled joint τ is
+the applied torque is read back from ``qfrc_actuator`` and must be the one sent (an
+actuator MuJoCo would not apply as such is refused). On any other controlled joint τ is
 a generalised force (``qfrc_applied``). Servos (``position``, ``velocity``, ``general``
 with a bias, any actuator with dynamics) are not torque inputs: they are refused, or
 removed with ``replace_actuators=True``, their force range kept as the joint's limit.
 
 **Integration.** ``substeps`` steps of MuJoCo's integrator of dt / substeps per period (RK4
-for the same-URDF plant, as absmc's Pinocchio plant; the MJCF's own otherwise).
+for the same-URDF plant, as absmc's Pinocchio plant; the MJCF's own otherwise). Every
+MuJoCo warning ends the run with an error (docs/design.md §9); MuJoCo's messages are kept
+from its log file in the working directory (:mod:`absmc.plants.mujoco_log`).
 
 **Disturbance.** d(t, q, q̇) is recorded once per sample, like
 :class:`~absmc.plants.PinocchioPlant`. MuJoCo holds ``qfrc_applied`` over the four RK4
@@ -65,9 +68,17 @@ import numpy as np
 import pinocchio as pin
 
 from absmc.disturbances import Disturbance
-from absmc.errors import ConfigurationError, DivergenceError, PlantError, RobotModelError
+from absmc.errors import (
+    AbsmcError,
+    ConfigurationError,
+    DivergenceError,
+    PlantError,
+    RobotModelError,
+)
 from absmc.forcing import Forcing
+from absmc.plants import mujoco_log
 from absmc.plants.base import RobotPlant
+from absmc.plants.mujoco_log import MujocoWarning
 from absmc.plants.pinocchio import _check_state, _checked_disturbance, _torque_limit
 from absmc.robot import Robot
 
@@ -84,8 +95,21 @@ _CHECK_OFFSET = 0.4
 
 _INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
 
+__all__ = ["APPLIED_TOLERANCE", "AXIS_TOLERANCE", "MAX_SUBSTEPS", "HeldJoint", "MujocoPlant",
+           "MujocoWarning", "parse_joint_map"]
+
 #: What MuJoCo's warnings of a bad state (after which it resets the state) are about.
 _BAD_STATE_WHAT = ("acceleration", "velocity", "position")
+
+#: MuJoCo's mjMAXVAL: a control above it (or not finite) makes MuJoCo zero every control.
+_MJ_MAXVAL = 1e10
+
+#: Largest difference between the torque MuJoCo applied through an actuator and the one
+#: absmc sent, relative to |τ| + 1 N·m (round-off of gear · gain · ctrl is ~1e-15).
+APPLIED_TOLERANCE = 1e-9
+
+#: Most MuJoCo steps per control period (a smaller MJCF time step is refused).
+MAX_SUBSTEPS = 10_000
 
 
 def _mujoco():
@@ -169,7 +193,8 @@ class MujocoPlant(RobotPlant):
         _check_options(dt, substeps, velocity_bound, integrator)
         self._mj = mujoco
         self.model = model
-        self.data = mujoco.MjData(model)
+        self.data = mujoco_log.compiled(mujoco.MjData, model)
+        self._hook = mujoco_log.set_handler()  # MuJoCo's messages kept from the working dir
         self.robot = robot
         self.dt = float(dt)
         self.substeps = int(substeps)
@@ -227,7 +252,7 @@ class MujocoPlant(RobotPlant):
         mass = _payload_mass(payload)
         xml, exact = _urdf_for_mujoco(robot, mass)
         try:
-            model = mujoco.MjModel.from_xml_string(xml)
+            model = mujoco_log.compiled(mujoco.MjModel.from_xml_string, xml)
         except ValueError as exc:
             raise RobotModelError(f"MuJoCo cannot compile {robot.urdf.path.name}: "
                                   f"{_first_line(exc)}") from None
@@ -258,7 +283,7 @@ class MujocoPlant(RobotPlant):
                     torque_range=None if limit is None else (-limit, limit),
                     held_joints=held, notes=tuple(notes))
         model.dof_armature[plant.dof_index] = robot.model.armature  # the model's own, if any
-        mujoco.mj_setConst(model, plant.data)  # constants of the inertias written
+        mujoco_log.compiled(mujoco.mj_setConst, model, plant.data)  # of the inertias written
         return plant
 
     @classmethod
@@ -301,13 +326,12 @@ class MujocoPlant(RobotPlant):
         if not path.is_file():
             raise RobotModelError(f"no MJCF file at {path}")
         try:
-            spec = mujoco.MjSpec.from_file(str(path))
-            original = spec.compile()
+            spec = mujoco_log.compiled(mujoco.MjSpec.from_file, str(path))
+            original = mujoco_log.compiled(spec.compile)
         except ValueError as exc:
             raise RobotModelError(f"MuJoCo cannot read {path.name}: {_first_line(exc)}") from None
         _check_options(dt, 1 if substeps is None else substeps, velocity_bound, integrator)
-        if substeps is None:
-            substeps = max(4, math.ceil(dt / original.opt.timestep - 1e-9))
+        substeps = _mjcf_substeps(dt, float(original.opt.timestep), substeps, path.name)
         edit = _MjcfEdit(mujoco, spec, original, robot, path.name, dict(joint_map or {}))
         edit.fix_root(mount_fixed)
         edit.hold_joints()
@@ -315,10 +339,11 @@ class MujocoPlant(RobotPlant):
         if mass > 0:
             edit.add_payload(mass)
         try:
-            model = spec.compile()
+            model = mujoco_log.compiled(spec.compile)
         except ValueError as exc:
             raise RobotModelError(f"MuJoCo cannot compile {path.name} with the held joints "
                                   f"removed: {_first_line(exc)}") from None
+        _check_finite(mujoco, model, path.name)
         return cls(model, robot, dt, joint_map=edit.joint_map, disturbance=disturbance,
                    substeps=substeps, integrator=integrator, velocity_bound=velocity_bound,
                    torque_range=edit.torque_range(), held_joints=edit.held,
@@ -328,6 +353,7 @@ class MujocoPlant(RobotPlant):
         """Index maps between the controller's (q, q̇) and MuJoCo's (qpos, qvel)."""
         mj, model, robot = self._mj, self.model, self.robot
         pm = robot.model
+        _check_one_to_one(robot, joint_map)
         jid, plain_q, plain_adr, cont_q, cont_adr, dof = [], [], [], [], [], []
         for name in robot.joint_names:
             jm = pm.joints[pm.getJointId(name)]
@@ -462,7 +488,8 @@ class MujocoPlant(RobotPlant):
 
         Raises:
             ShapeError, NonFiniteError: q0 or v0 is not a finite vector of its size.
-            PlantError: MuJoCo stopped with an error of its own.
+            PlantError, DivergenceError: MuJoCo stopped with an error of its own, or
+                warned at the start state.
         """
         mj, model, data = self._mj, self.model, self.data
         q0 = self.robot.check_q(q0, "q0")
@@ -482,12 +509,30 @@ class MujocoPlant(RobotPlant):
         # whether qfrc_applied stays τ over the period (d is friction at most)
         self._held = forcing is None or (not forcing.timed and forcing.state is None)
         model.dof_damping[self._dof_at] = damping
+        mujoco_log.take()  # messages of earlier calls on this thread are not this run's
         self._mujoco(mj.mj_forward, 0.0)
+        if self._warnings.any() or mujoco_log.pending():  # a start MuJoCo refuses
+            raise self._warned(0.0)
+        self._check_forces()
         self._q, self._v = q0.copy(), v0.copy()
         self._k = 0
         self._d = None
         self._saturated = False
         self._tau_applied = np.zeros(self.nv)
+
+    def _check_forces(self) -> None:
+        """Refuse a start at which MuJoCo's C q̇ + G or passive forces are not finite.
+
+        Raises:
+            DivergenceError: At t = 0, naming the first such dof's joint.
+        """
+        data = self.data
+        bad = ~(np.isfinite(data.qfrc_bias) & np.isfinite(data.qfrc_passive))
+        if bad.any():
+            raise DivergenceError(0.0, self._name_of_dof(int(np.flatnonzero(bad)[0])),
+                                  "MuJoCo's C q̇ + G or passive force is not finite at the "
+                                  "start state (a mass, inertia or position of the MJCF out of "
+                                  "range?)")
 
     def _unaccelerated_torque(self) -> np.ndarray:
         """MuJoCo's C q̇ + G less its passive forces (q̈ = 0), the viscous part of d kept in d.
@@ -502,12 +547,15 @@ class MujocoPlant(RobotPlant):
     def advance(self, tau: np.ndarray) -> None:
         """Hold τ (after the plant's ranges) and d over one period: ``substeps`` MuJoCo steps.
 
-        The state is checked at the period's end (MuJoCo's own checks run at every step).
+        The state is checked at the period's end (MuJoCo's own checks run at every step),
+        and so is the torque of each torque actuator, read back from ``qfrc_actuator``.
 
         Raises:
             DivergenceError: The state became non-finite, MuJoCo found it unstable, or some
                 |q̇_i| passed the bound.
-            PlantError: MuJoCo stopped with an error of its own (mju_error).
+            PlantError: MuJoCo stopped with an error of its own (mju_error), warned (any
+                other of its warnings: a bad control, a singular inertia, full memory), or
+                applied another torque than the one sent.
         """
         data = self.data
         applied = self.saturate(tau)
@@ -527,12 +575,14 @@ class MujocoPlant(RobotPlant):
         self._k += 1
         self._d = None
         self._read_state(self._q, self._v)
-        self._check(self.dt * self._k)
+        t = self.dt * self._k
+        self._check(t)
         if motor is None:
             self._tau_applied = applied
         else:
             self._tau_applied = np.array(applied, dtype=float)
             self._tau_applied[motor] = data.qfrc_actuator[self._dof[motor]]
+            self._check_applied(applied, t)
 
     def _step_forced(self, force: np.ndarray, d: np.ndarray) -> None:
         """The period's substeps, the time-only and other state terms of d held per step.
@@ -569,13 +619,21 @@ class MujocoPlant(RobotPlant):
     def _mujoco(self, function, t: float, *args) -> None:
         """MuJoCo's ``function`` on this model and data (and ``args``).
 
+        MuJoCo's warnings go to :mod:`~absmc.plants.mujoco_log` (never to its log file in
+        the working directory) for :meth:`_check`.
+
         Raises:
             PlantError: MuJoCo's own error (mju_error), at time ``t`` [s].
         """
+        hook = self._hook
+        previous = None if hook is None else hook(mujoco_log.HANDLER)
         try:
             function(self.model, self.data, *args)
         except self._mj.FatalError as exc:
             raise PlantError(t, f"MuJoCo: {_first_line(exc)}") from None
+        finally:
+            if hook is not None:
+                hook(previous)
 
     def _read_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """MuJoCo's (qpos, qvel) into the controller's (q, q̇) buffers."""
@@ -588,17 +646,72 @@ class MujocoPlant(RobotPlant):
         v[:] = self.data.qvel[self._dof_at]
 
     def _check(self, t: float) -> None:
-        """Raise the DivergenceError of a bad state at time t [s]; MuJoCo's warnings first."""
-        counts = self._warnings[self._bad_state]
-        if counts.any():  # MuJoCo reset the state after a bad value
-            kind = int(np.flatnonzero(counts)[0])
-            dof = int(self.data.warning.lastinfo[self._bad_state[kind]])
-            joint = self._name_of_dof(dof) if 0 <= dof < self.model.nv else "?"
-            raise DivergenceError(t, joint, f"MuJoCo found a non-finite or huge "
-                                            f"{_BAD_STATE_WHAT[kind]} (the simulation is unstable)")
+        """Raise the error of a bad state at time t [s]; MuJoCo's warnings first.
+
+        Every MuJoCo warning ends the run (docs/design.md §9): after one, MuJoCo has reset
+        the state, zeroed the controls or dropped contacts or constraints.
+        """
+        if self._warnings.any() or mujoco_log.pending():
+            raise self._warned(t)
         q, v = self._q, self._v
         if not (math.isfinite(q.dot(q)) and (np.abs(v) <= self.velocity_bound).all()):
             _check_state(self.robot, q, v, t, self.velocity_bound)  # names the joint
+
+    def _warned(self, t: float) -> AbsmcError:
+        """The error of MuJoCo's first warning at time t [s]: its counts, else its message.
+
+        A bad state is a :class:`DivergenceError` naming the joint; any other warning
+        (a bad control, a singular inertia, full memory) a :class:`PlantError` in MuJoCo's
+        words.
+        """
+        mj, counts = self._mj, self._warnings
+        messages = mujoco_log.take()
+        lastinfo = self.data.warning.lastinfo
+        for kind, what in zip(self._bad_state, _BAD_STATE_WHAT, strict=True):
+            if counts[kind]:  # MuJoCo reset the state after a bad value
+                dof = int(lastinfo[kind])
+                joint = self._name_of_dof(dof) if 0 <= dof < self.model.nv else "?"
+                return DivergenceError(t, joint, f"MuJoCo found a non-finite or huge {what} "
+                                                 "(the simulation is unstable)")
+        kinds = np.flatnonzero(counts)
+        if not len(kinds):
+            return PlantError(t, f"MuJoCo warned: {messages[0] if messages else '?'}")
+        kind, info = int(kinds[0]), int(lastinfo[kinds[0]])
+        if kind == int(mj.mjtWarning.mjWARN_BADCTRL) and 0 <= info < self.model.nu:
+            return PlantError(t, self._bad_control(info))
+        return PlantError(t, f"MuJoCo warned: {mj.mju_warningText(kind, info)}")
+
+    def _bad_control(self, a: int) -> str:
+        """What MuJoCo's bad-control warning of actuator ``a`` means, in one line."""
+        mj, model = self._mj, self.model
+        scale = float(model.actuator_gear[a, 0] * model.actuator_gainprm[a, 0])
+        ctrl_of = getattr(model, "actuator_ctrladr", np.arange(model.nu))
+        return (f"MuJoCo refused the control {float(self.data.ctrl[ctrl_of[a]]):.3g} of "
+                f"actuator {_name(mj, model, mj.mjtObj.mjOBJ_ACTUATOR, a)} (not finite or "
+                f"beyond {_MJ_MAXVAL:g}; ctrl = τ / (gear · gain), gear · gain = {scale:.3g}) "
+                "and zeroed every control of the step: the torque was not applied")
+
+    def _check_applied(self, sent: np.ndarray, t: float) -> None:
+        """Refuse a period whose actuator torques (read back) are not those sent.
+
+        Args:
+            sent: The torque sent (nv,) [N·m], after the plant's ranges.
+            t: The period's end [s].
+
+        Raises:
+            PlantError: On a joint with a torque actuator, |applied − sent| passed
+                :data:`APPLIED_TOLERANCE` · (|sent| + 1 N·m).
+        """
+        motor = self._motor_joint
+        applied, want = self._tau_applied[motor], sent[motor]
+        close = np.abs(applied - want) <= APPLIED_TOLERANCE * (np.abs(want) + 1.0)
+        if close.all():
+            return
+        i = int(motor[int(np.flatnonzero(~close)[0])])
+        raise PlantError(t, f"MuJoCo applied {self._tau_applied[i]:.6g} N·m on joint "
+                            f"{self.joint_names[i]!r} where absmc sent {sent[i]:.6g} N·m "
+                            "through its actuator (actuation disabled, an actuator group "
+                            "disabled, gravity compensation or a gain out of range?)")
 
     def _name_of_dof(self, dof: int) -> str:
         """The controller's name of a MuJoCo dof, or MuJoCo's joint name for a scene dof."""
@@ -622,14 +735,71 @@ def _check_options(dt, substeps, velocity_bound, integrator) -> None:
     if not (np.isfinite(dt) and dt > 0):
         raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
     if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool)
-            and substeps >= 1):
-        raise ConfigurationError(f"substeps = {substeps!r} must be an integer ≥ 1")
+            and 1 <= substeps <= MAX_SUBSTEPS):
+        raise ConfigurationError(f"substeps = {substeps!r} must be an integer from 1 to "
+                                 f"{MAX_SUBSTEPS}")
     if not velocity_bound > 0:
         raise ConfigurationError(f"velocity_bound = {velocity_bound!r} must be > 0 [rad/s] "
                                  "(inf for no bound)")
     if integrator is not None and integrator not in _INTEGRATORS:
         raise ConfigurationError(f"integrator {integrator!r} is not one of "
                                  f"{', '.join(_INTEGRATORS)}")
+
+
+def _mjcf_substeps(dt: float, timestep: float, substeps: int | None, filename: str) -> int:
+    """MuJoCo steps per period of dt [s]: ``substeps``, else enough for the MJCF's (≥ 4).
+
+    Raises:
+        RobotModelError: The MJCF's ``<option timestep>`` is not a finite number > 0 [s],
+            or (by default) so small that a period would take more than
+            :data:`MAX_SUBSTEPS` steps.
+    """
+    if not (math.isfinite(timestep) and timestep > 0):
+        raise RobotModelError(f"{filename}: <option timestep=\"{timestep:g}\"> must be a finite "
+                              "number > 0 [s]")
+    if substeps is not None:
+        return substeps
+    steps = dt / timestep
+    if steps > MAX_SUBSTEPS:
+        raise RobotModelError(f"{filename}: <option timestep=\"{timestep:g}\"> would take "
+                              f"{steps:.3g} MuJoCo steps per control period of {dt:g} s (at most "
+                              f"{MAX_SUBSTEPS}); lengthen it or pass substeps")
+    return max(4, math.ceil(steps - 1e-9))
+
+
+#: The compiled model's numbers the dynamics of the arm use, by the element they belong to.
+_FINITE = {"body": ("body_pos", "body_quat", "body_ipos", "body_iquat", "body_mass",
+                    "body_inertia", "body_gravcomp"),
+           "joint": ("jnt_pos", "jnt_axis", "jnt_stiffness", "jnt_range", "jnt_actfrcrange"),
+           "dof": ("dof_damping", "dof_armature", "dof_frictionloss"),
+           "actuator": ("actuator_gear", "actuator_gainprm", "actuator_biasprm",
+                        "actuator_ctrlrange", "actuator_forcerange"),
+           "geom": ("geom_pos", "geom_quat", "geom_size")}
+
+
+def _check_finite(mj, model, filename: str) -> None:
+    """Refuse a compiled MJCF with a non-finite number in the arm's dynamics.
+
+    Raises:
+        RobotModelError: Names the field and its element (and MuJoCo's options).
+    """
+    for field in ("gravity", "wind", "magnetic", "density", "viscosity"):
+        if not np.isfinite(getattr(model.opt, field)).all():
+            raise RobotModelError(f"{filename}: <option {field}> is not finite")
+    for kind, fields in _FINITE.items():
+        for field in fields:
+            values = getattr(model, field)
+            finite = np.isfinite(values)
+            rows = np.flatnonzero(~(finite.all(axis=1) if values.ndim > 1 else finite))
+            if len(rows):
+                i = int(rows[0])
+                obj, j = ((mj.mjtObj.mjOBJ_JOINT, int(model.dof_jntid[i])) if kind == "dof" else
+                          (getattr(mj.mjtObj, f"mjOBJ_{kind.upper()}"), i))
+                owner = "joint" if kind == "dof" else kind
+                raise RobotModelError(f"{filename}: MuJoCo's {field} of {owner} "
+                                      f"{_name(mj, model, obj, j)} is "
+                                      f"{_vec(np.atleast_1d(values[i]))}: an "
+                                      "MJCF number is not finite or out of range")
 
 
 def _payload_mass(payload) -> float:
@@ -668,6 +838,23 @@ def _check_kind(mj, model, j: int, name: str, kind: str) -> None:
             f"controller's {name!r} is {kind}: it needs a {kinds[want]} joint")
 
 
+def _check_one_to_one(robot: Robot, joint_map: Mapping[str, str]) -> None:
+    """Refuse two controller joints (controlled, or named in the map) on one MuJoCo joint.
+
+    Raises:
+        ConfigurationError: Names both and the MuJoCo joint.
+    """
+    names = list(robot.joint_names) + [n for n in joint_map if n not in robot.joint_names]
+    seen: dict[str, str] = {}
+    for name in names:
+        target = joint_map.get(name, name)
+        if target in seen:
+            raise ConfigurationError(
+                f"controller joints {seen[target]!r} and {name!r} both map to MuJoCo joint "
+                f"{target!r}: map each to a joint of its own (joint_map, --joint-map)")
+        seen[target] = name
+
+
 def _missing_joint(name: str, mj_name: str, model, mj) -> str:
     """The one-line message of a controlled joint the MuJoCo model does not have."""
     names = [model.joint(j).name for j in range(model.njnt)]
@@ -691,7 +878,7 @@ def _world_axes(mj, model, data, robot: Robot, jid: np.ndarray, q: np.ndarray):
     qpos = data.qpos
     mj.mj_resetData(model, data)
     qpos[model.jnt_qposadr[jid]] = _angles(robot, q)
-    mj.mj_kinematics(model, data)
+    mujoco_log.compiled(mj.mj_kinematics, model, data)
     return np.array(mine), data.xaxis[jid].copy()
 
 
@@ -722,7 +909,7 @@ def _check_axes(mj, model, robot: Robot, jid: np.ndarray) -> None:
     MuJoCo world may be turned about the vertical against Pinocchio's (a base mounted at
     another yaw), the rotation fitted at the home configuration.
     """
-    data = mj.MjData(model)
+    data = mujoco_log.compiled(mj.MjData, model)
     home = robot.q_home
     mine, theirs = _world_axes(mj, model, data, robot, jid, home)
     R = _yaw(mine, theirs)
@@ -802,8 +989,29 @@ def _not_a_torque_input(mj, model, a: int) -> str | None:
         return f"an actuator whose bias is {mj.mjtBias(bias).name[7:].lower()}"
     if gain != mj.mjtGain.mjGAIN_FIXED:
         return f"an actuator whose gain is {mj.mjtGain(gain).name[7:].lower()}"
-    if model.actuator_gainprm[a, 0] == 0 or model.actuator_gear[a, 0] == 0:
+    unapplied = _not_applied(mj, model, a)
+    if unapplied is not None:
+        return unapplied
+    scale = float(model.actuator_gainprm[a, 0]) * float(model.actuator_gear[a, 0])
+    if scale == 0:
         return "an actuator of zero gain or gear"
+    if not (math.isfinite(scale) and math.isfinite(1.0 / scale)):
+        return f"an actuator whose gear · gain = {scale:.3g} cannot scale a torque"
+    return None
+
+
+def _not_applied(mj, model, a: int) -> str | None:
+    """Why MuJoCo would not apply an actuator's force as its own (or ``None``)."""
+    group = int(model.actuator_group[a])
+    if model.opt.disableflags & int(mj.mjtDisableBit.mjDSBL_ACTUATION):
+        return "an actuator MuJoCo does not apply (<flag actuation=\"disable\"/>)"
+    if 0 <= group < 31 and model.opt.disableactuator & (1 << group):
+        return f"an actuator MuJoCo does not apply (its group {group} is disabled)"
+    trn = mj.mjtTrn(int(model.actuator_trntype[a]))
+    joint = int(model.actuator_trnid[a, 0])
+    if (trn in (mj.mjtTrn.mjTRN_JOINT, mj.mjtTrn.mjTRN_JOINTINPARENT)
+            and model.jnt_actgravcomp[joint]):
+        return "an actuator that MuJoCo adds gravity compensation to (actuatorgravcomp)"
     return None
 
 
@@ -1023,6 +1231,7 @@ class _MjcfEdit:
             if name not in known:
                 raise ConfigurationError(f"joint_map names {name!r}, which is not a joint of "
                                          f"the controller's robot {robot.name!r}")
+        _check_one_to_one(robot, joint_map)
         self.joint_map = joint_map
         self.controlled: dict[int, str] = {}  # MJCF joint id -> controller name
         for name in robot.joint_names:
@@ -1246,7 +1455,7 @@ class _MjcfEdit:
         placement = pd.oMi[pm.getJointId(last)]
         tool_world, anchor = placement.act(point), placement.translation
         jid = np.array(list(self.controlled), dtype=int)
-        data = mj.MjData(m0)
+        data = mujoco_log.compiled(mj.MjData, m0)
         mine, theirs = _world_axes(mj, m0, data, robot, jid, robot.q_home)
         R = _yaw(mine, theirs)
         j = jid[list(self.controlled.values()).index(last)]

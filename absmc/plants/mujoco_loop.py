@@ -14,14 +14,15 @@ subclass that changes ``__call__``, no sensor model, a disturbance whose state-d
 is viscous friction at most. Otherwise, and for any sample the compiled step refuses
 (a measurement the safety layer must hold, an input to convert), the Python loop runs. A
 MuJoCo error inside ``mj_step`` comes back as an exception, as the mujoco package's own
-bindings make it (MuJoCo's default would end the process).
+bindings make it (MuJoCo's default would end the process); its warnings go to
+:mod:`~absmc.plants.mujoco_log` (MuJoCo's default writes them into the working directory)
+and end the run as in the Python loop.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,6 +30,7 @@ import numpy as np
 from absmc.compiled import bridge
 from absmc.compiled.layout import CS_APPLIED, SS_FAULT, TAU_APPLIED
 from absmc.errors import DivergenceError, PlantError
+from absmc.plants import mujoco_log
 
 if TYPE_CHECKING:
     from absmc.controllers.base import Controller
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
 #: The loop's buffers, in the order of ``enum LoopBuffer`` in absmc/_native.cpp.
 BUFFERS = ("qpos", "qvel", "qfrc_applied", "ctrl", "qfrc_actuator", "warnings",
            "plain_q", "plain_adr", "cos_q", "cont_adr", "dof", "motor_joint", "motor_ctrl",
-           "bad_state",
+           "watched",
            "inv_scale", "ctrl_lo", "ctrl_hi", "gain", "force_lo", "force_hi", "gear", "act_lo",
            "act_hi",
            "viscous", "d_sample", "d_mean",
@@ -48,29 +50,25 @@ BUFFERS = ("qpos", "qvel", "qfrc_applied", "ctrl", "qfrc_actuator", "warnings",
            "plant_q", "plant_v", "plant_applied")
 
 #: Why :meth:`CompiledPeriods.run`'s C++ loop stopped (``enum LoopStop``).
-DONE, PYTHON_SAMPLE, FAULTED, DIVERGED, MUJOCO_ERROR, BAD_TORQUE = range(6)
+DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE = range(6)
 
-_SYMBOLS = ("mj_step", "_mjPRIVATE_setTlsLogHandler", "_mjPRIVATE_getGlobalLogHandler")
+_SYMBOLS = ("mj_step", "_mjPRIVATE_setTlsLogHandler")
 
 
 @functools.cache
-def mujoco_functions() -> tuple[int, int, int] | None:
-    """The C addresses of mj_step and of MuJoCo's log-handler hooks, or ``None``.
+def mujoco_functions() -> tuple[int, int] | None:
+    """The C addresses of mj_step and of MuJoCo's thread-local log-handler hook, or ``None``.
 
     From the MuJoCo library inside the imported mujoco package (the one its bindings use);
     ``None`` when it or a symbol is not there (another MuJoCo version: the Python loop runs).
     """
-    import mujoco
-
-    folder = Path(mujoco.__file__).parent
-    libraries = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
-    if not libraries:
+    library = mujoco_log.library()
+    if library is None:
         return None
     try:
-        library = ctypes.CDLL(str(libraries[0]))
         return tuple(ctypes.cast(getattr(library, name), ctypes.c_void_p).value
                      for name in _SYMBOLS)
-    except (OSError, AttributeError):
+    except AttributeError:
         return None
 
 
@@ -136,7 +134,7 @@ class CompiledPeriods:
             "cos_q": ints(plant._cos_q), "cont_adr": ints(plant._cont_adr),
             "dof": ints(plant.dof_index),
             "motor_joint": ints(plant._motor_joint), "motor_ctrl": ints(plant._motor_ctrl),
-            "bad_state": 2 * ints(plant._bad_state) + 1,  # the counts, in _warning_words
+            "watched": 2 * np.arange(len(data.warning.number), dtype=np.int64) + 1,  # every count
             "inv_scale": plant._inv_scale, "ctrl_lo": plant._ctrl_lo, "ctrl_hi": plant._ctrl_hi,
             "gain": plant._gain, "force_lo": plant._force_lo, "force_hi": plant._force_hi,
             "gear": plant._gear, "act_lo": plant._act_lo, "act_hi": plant._act_hi,
@@ -170,22 +168,25 @@ class CompiledPeriods:
             observer takes the applied τ); ``violations``: the periods that clipped τ.
 
         Raises:
-            DivergenceError: The plant's state became bad, MuJoCo stopped with an error, or
-                the controller's torque is not finite.
+            DivergenceError: The plant's state became bad or the controller's torque is not
+                finite.
+            PlantError: MuJoCo stopped with an error or warned, or applied another torque
+                than the one sent (as :meth:`MujocoPlant.advance` says them).
         """
         plant = self._plant
         if plant._tau_applied is not self._applied:  # a period of the Python loop came between
             self._applied[:] = plant._tau_applied
-        k, stop, clipped, violations, saturated = self._loop.run(k0, k1, clipped)
-        ran = k - k0 + (stop == DIVERGED)  # periods done (a diverged one ran to its end)
+        # MuJoCo's messages: the C++ handler passes the warnings on to mujoco_log's
+        k, stop, clipped, violations, saturated = mujoco_log.call(self._loop.run, k0, k1,
+                                                                  clipped)
+        ran = k - k0 + (stop == BAD_PERIOD)  # periods done (a refused one ran to its end)
         if ran:
             plant._k += ran
             plant._d = None
             plant._saturated = saturated
             plant._tau_applied = self._applied
-        if stop == DIVERGED:
-            plant._check(plant.dt * plant._k)  # raises, naming the joint
-            raise DivergenceError(plant.dt * plant._k, "?", "the plant's state is bad")
+        if stop == BAD_PERIOD:
+            self._refuse(plant.dt * plant._k)
         if stop == MUJOCO_ERROR:  # as MujocoPlant._mj_steps says it
             raise PlantError(plant.dt * plant._k, f"MuJoCo: {self._loop.error.splitlines()[0]}")
         if stop == BAD_TORQUE:
@@ -194,6 +195,19 @@ class CompiledPeriods:
             raise DivergenceError(plant.dt * k, plant.joint_names[joint],
                                   "controller torque is not finite")
         return k, bool(clipped), int(violations), stop == FAULTED
+
+    def _refuse(self, t: float) -> None:
+        """Raise the error of the period ending at t [s] the loop refused, as advance() would.
+
+        Raises:
+            DivergenceError, PlantError: A bad state or a MuJoCo warning (names the joint or
+                MuJoCo's words), or an actuator torque MuJoCo did not apply as sent.
+        """
+        plant = self._plant
+        plant._check(t)
+        if plant._motor_joint is not None:  # the period's τ is still the controller's
+            plant._check_applied(plant.saturate(self._controller.state.tau), t)
+        raise DivergenceError(t, "?", "the plant's state is bad")
 
 
 def _warning_words(data) -> np.ndarray:
