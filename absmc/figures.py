@@ -229,6 +229,8 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
             here, there = names, []
         for name in here:
             write_atomically(*jobs[name])
+        if child is not None:  # a stop signal while waiting kills it too (below): it must
+            child.join(FORKED_TIMEOUT_S)  # not write into a folder the run is removing
     except BaseException:
         if blocked is not None:
             _unblock(blocked)
@@ -237,7 +239,6 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
             child.join()
         raise
     if child is not None:
-        child.join(FORKED_TIMEOUT_S)
         if child.exitcode is None:  # stuck: it is not waited for any longer
             child.kill()
             child.join()

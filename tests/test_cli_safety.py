@@ -80,9 +80,12 @@ def test_track_defaults_count_rate_limits_in_metrics_and_last_lines(track_ur5):
         rate = sum(report["rate_limited"].values())
         assert rate > 0
         worst = max(report["rate_limited"], key=report["rate_limited"].get)
+        saturated = sum(report["saturated"].values())
+        most = max(report["saturated"], key=report["saturated"].get)
         assert line.startswith(f"{name}: safety: {rate} rate-limited ({worst} "
-                               f"{report['rate_limited'][worst]}), "
-                               f"{sum(report['saturated'].values())} saturated, ")
+                               f"{report['rate_limited'][worst]}), {saturated} saturated"
+                               + (f" ({most} {report['saturated'][most]}), " if saturated
+                                  else ", "))
         assert line.endswith("0 position guard, 0 held; no fault")
     summary = (out / "summary.md").read_text()
     assert "## Safety layer" in summary and "torque rate ≤ 1000.0 N·m/s" in summary

@@ -71,7 +71,7 @@ BLOCK_HEIGHT = {"tracking": 6.5, "errors": 3.5, "torques": 2.4 * len(CONTROLLERS
                 "observer": 5.5}
 
 
-@pytest.mark.parametrize("nv", [1, 2, 3])
+@pytest.mark.parametrize("nv", [1, pytest.param(2, marks=pytest.mark.slow), 3])
 def test_up_to_three_joints_keep_one_column_per_joint(drawn, nv):
     for kind, path in drawn(nv).items():
         assert path.is_file()
@@ -80,7 +80,7 @@ def test_up_to_three_joints_keep_one_column_per_joint(drawn, nv):
         assert height == pytest.approx(BLOCK_HEIGHT[kind] * DPI, abs=1), kind
 
 
-@pytest.mark.parametrize("nv", [4, 6, 7])
+@pytest.mark.parametrize("nv", [4, 6, pytest.param(7, marks=pytest.mark.slow)])
 def test_more_joints_wrap_onto_a_grid_of_three_columns(drawn, nv):
     rows = math.ceil(nv / figures.GRID_COLUMNS)
     for kind, path in drawn(nv).items():

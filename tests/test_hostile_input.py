@@ -248,6 +248,7 @@ def test_paper_arm_with_point_masses_still_loads():
     assert np.all(np.linalg.eigvalsh(M) > 0)
 
 
+@pytest.mark.slow  # parses 20+ arms' URDFs and meshes: ~20 s of CPU
 @pytest.mark.xdist_group("every_fixed_base_arm")  # each arm's URDF parsed once (conftest.py)
 def test_every_fixed_base_example_robot_still_loads(robot_copy):
     names = [n for n, c in sorted(ROBOTS.items()) if not c.free_flyer and c.urdf_filename]

@@ -142,7 +142,7 @@ def test_what_the_loop_records_is_bounded_and_an_endless_duration_refused_at_onc
 
 
 # ---------------------------------------------------------------- 7: a law's output
-class OwnLaw(absmc.SMC):
+class ShapedLaw(absmc.SMC):
     """A user's law (python path) returning ``out``."""
 
     out = None
@@ -171,7 +171,7 @@ BAD_TORQUES = {
 }
 
 
-@pytest.mark.parametrize("make", [OwnLaw, PlainLaw], ids=["CompiledController", "Controller"])
+@pytest.mark.parametrize("make", [ShapedLaw, PlainLaw], ids=["CompiledController", "Controller"])
 @pytest.mark.parametrize("bad", BAD_TORQUES.values(), ids=BAD_TORQUES.keys())
 def test_a_laws_torque_that_is_no_real_nv_vector_is_a_shape_error_naming_the_law(paper, make,
                                                                                   bad):
@@ -187,7 +187,7 @@ def test_a_laws_torque_that_is_no_real_nv_vector_is_a_shape_error_naming_the_law
 @pytest.mark.parametrize("good", [[1, 2], np.array([1, 2]), np.array([1.0, 2.0], np.float32),
                                   (1.5, -2.5)])
 def test_a_laws_real_vector_of_any_numeric_type_is_taken_as_floats(paper, good):
-    ctrl = OwnLaw(paper, absmc.Gains.paper())
+    ctrl = ShapedLaw(paper, absmc.Gains.paper())
     ctrl.out = good
     ctrl.reset(Q0)
     tau = ctrl(Q0, np.zeros(2), Q0, np.zeros(2), np.zeros(2))

@@ -6,7 +6,8 @@ from absmc.cli import main
 
 
 @pytest.mark.parametrize("args", [["paper", "--duration", "0.5"],
-                                  ["track", "ur5", "--duration", "0.3", "--seed", "3"]])
+                                  pytest.param(["track", "ur5", "--duration", "0.3", "--seed", "3"],
+                                               marks=pytest.mark.slow)])
 def test_same_command_same_bytes(args, tmp_path):
     outs = []
     for run in ("a", "b"):

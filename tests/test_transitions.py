@@ -110,9 +110,9 @@ def test_behind_the_default_layer_ndo_absmc_keeps_its_precision(ur5):
     assert ctrl.safety_report()["rate_limited"]["shoulder_lift_joint"] > 0  # it did act
     assert max(metrics.settling_time_s) <= 1.2 * max(raw_metrics.settling_time_s)
     assert max(metrics.rms_error_rad) <= 1.5 * max(raw_metrics.rms_error_rad)
-    # no wind-up: D̂ ends where the unconstrained run's does
-    scale = np.abs(raw.D_hat).max(axis=0)
-    assert np.all(np.abs(sent.D_hat[-1] - raw.D_hat[-1]) <= 0.05 * scale + 1e-9)
+    # no wind-up: D̂ ends where the unconstrained run's does (wound up, it was −0.24 N·m
+    # off on the shoulder lift at 3 s, against a largest |D̂| of 0.03 N·m here)
+    assert np.abs(sent.D_hat[-1] - raw.D_hat[-1]).max() <= 0.05 * np.abs(raw.D_hat).max()
 
 
 def test_the_hedge_couples_the_joints_and_decays(ur5):
