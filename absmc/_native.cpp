@@ -30,6 +30,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <csetjmp>
 #include <cstdint>
 #include <cstdio>
@@ -108,11 +109,29 @@ using LawKernel = std::int64_t (*)(const double*, const double*, const double*, 
                                    const double*, const double*, const double*, const double*,
                                    double* const*, std::int64_t, std::int64_t);
 
-// Joint kinds, in the order of absmc/compiled/bridge.py's JOINT_KINDS.
+// Joint kinds. Python names them by Pinocchio's short names (KIND_NAMES below;
+// absmc/compiled/bridge.py's JOINT_KINDS lists the same names), never by number.
 enum JointKind {
   RX, RY, RZ, REVOLUTE_UNALIGNED, RUBX, RUBY, RUBZ, REVOLUTE_UNBOUNDED_UNALIGNED,
   PX, PY, PZ, PRISMATIC_UNALIGNED, N_KINDS
 };
+constexpr std::pair<const char*, JointKind> KIND_NAMES[] = {
+    {"JointModelRX", RX}, {"JointModelRY", RY}, {"JointModelRZ", RZ},
+    {"JointModelRevoluteUnaligned", REVOLUTE_UNALIGNED}, {"JointModelRUBX", RUBX},
+    {"JointModelRUBY", RUBY}, {"JointModelRUBZ", RUBZ},
+    {"JointModelRevoluteUnboundedUnaligned", REVOLUTE_UNBOUNDED_UNALIGNED},
+    {"JointModelPX", PX}, {"JointModelPY", PY}, {"JointModelPZ", PZ},
+    {"JointModelPrismaticUnaligned", PRISMATIC_UNALIGNED}};
+static_assert(sizeof(KIND_NAMES) / sizeof(KIND_NAMES[0]) == N_KINDS, "a name for every kind");
+
+// The kind of Pinocchio short name ``name`` (a str), or N_KINDS (a Python error set when
+// ``name`` is not a str).
+JointKind kind_of(PyObject* name) {
+  const char* text = PyUnicode_Check(name) ? PyUnicode_AsUTF8(name) : nullptr;
+  for (const auto& [known, kind] : KIND_NAMES)
+    if (text != nullptr && std::strcmp(text, known) == 0) return kind;
+  return N_KINDS;
+}
 
 // Whether ``view`` holds native-order items of type ``code``: 'd' float64, 'q' int64 ('l' or
 // 'q' on a 64-bit platform), 'i' int32.
@@ -234,11 +253,13 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.Model is initialised once");
     return -1;
   }
-  Py_ssize_t nj = PyObject_Length(kinds_o);
-  if (nj < 0) return -1;
-  Buffer kinds, parents, axes, placements, inertias, gravity, armature;
-  if (!take_or_raise(kinds, kinds_o, nj, "kinds", 'q') ||
-      !take_or_raise(parents, parents_o, nj, "parents", 'q') ||
+  if (!PyTuple_Check(kinds_o)) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native: kinds must be a tuple of joint names");
+    return -1;
+  }
+  const Py_ssize_t nj = PyTuple_GET_SIZE(kinds_o);
+  Buffer parents, axes, placements, inertias, gravity, armature;
+  if (!take_or_raise(parents, parents_o, nj, "parents", 'q') ||
       !take_or_raise(axes, axes_o, 3 * nj, "axes") ||
       !take_or_raise(placements, placements_o, 12 * nj, "placements") ||
       !take_or_raise(inertias, inertias_o, 10 * nj, "inertias") ||
@@ -247,12 +268,15 @@ int model_init(ModelObject* self, PyObject* args, PyObject* kwargs) {
   auto* model = new Model();
   try {
     for (Py_ssize_t i = 0; i < nj; ++i) {
-      const long kind = kinds.longs()[i];
+      PyObject* name = PyTuple_GET_ITEM(kinds_o, i);
+      const JointKind kind = kind_of(name);
       const std::int64_t parent = parents.longs()[i];
-      if (kind < 0 || kind >= N_KINDS || parent < 0 || parent > i) {
+      if (kind == N_KINDS || parent < 0 || parent > i) {
         delete model;
-        PyErr_Format(PyExc_ValueError, "absmc._native: joint %zd has kind %ld, parent %lld",
-                     i + 1, kind, static_cast<long long>(parent));
+        PyErr_Clear();
+        PyErr_Format(PyExc_ValueError, "absmc._native: joint %zd has kind %R, parent %lld "
+                     "(kinds: Pinocchio's short names this extension builds)", i + 1, name,
+                     static_cast<long long>(parent));
         return -1;
       }
       add_joint(*model, kind, static_cast<pin::JointIndex>(parent), axes.doubles() + 3 * i,
@@ -686,8 +710,9 @@ bool mujoco_steps(const MujocoFunctions& f, const void* m, void* d, int n) {
   return ok;
 }
 
-// The loop's buffers, in the order of absmc/plants/mujoco_loop.py's BUFFERS; float64 unless
-// said, each may be None where marked (optional).
+// The loop's buffers. Python passes them by name (LOOP_BUFFERS below: absmc/plants/
+// mujoco_loop.py's dict), never by position; this enum only numbers them inside this file.
+// float64 unless said, each may be None where marked (optional).
 enum LoopBuffer {
   // MuJoCo's mjData (views): qpos, qvel, qfrc_applied, ctrl, qfrc_actuator, the warning
   // counts (int32)
@@ -715,6 +740,68 @@ enum LoopBuffer {
   L_PLANT_Q, L_PLANT_V, L_PLANT_APPLIED,
   N_LOOP_BUFFERS
 };
+
+// Each buffer's name, as Python passes it, and its element type ('d' float64, 'q' int64,
+// 'i' int32); every LoopBuffer once (checked when this file compiles).
+struct LoopBufferName {
+  LoopBuffer which;
+  const char* name;
+  char code;
+};
+constexpr LoopBufferName LOOP_BUFFERS[] = {
+    {L_QPOS, "qpos", 'd'}, {L_QVEL, "qvel", 'd'}, {L_QFRC_APPLIED, "qfrc_applied", 'd'},
+    {L_CTRL, "ctrl", 'd'}, {L_QFRC_ACTUATOR, "qfrc_actuator", 'd'},
+    {L_WARNINGS, "warnings", 'i'},
+    {L_PLAIN_Q, "plain_q", 'q'}, {L_PLAIN_ADR, "plain_adr", 'q'}, {L_COS_Q, "cos_q", 'q'},
+    {L_CONT_ADR, "cont_adr", 'q'}, {L_DOF, "dof", 'q'}, {L_MOTOR_JOINT, "motor_joint", 'q'},
+    {L_MOTOR_CTRL, "motor_ctrl", 'q'}, {L_WATCHED, "watched", 'q'},
+    {L_INV_SCALE, "inv_scale", 'd'}, {L_CTRL_LO, "ctrl_lo", 'd'}, {L_CTRL_HI, "ctrl_hi", 'd'},
+    {L_GAIN, "gain", 'd'}, {L_FORCE_LO, "force_lo", 'd'}, {L_FORCE_HI, "force_hi", 'd'},
+    {L_GEAR, "gear", 'd'}, {L_ACT_LO, "act_lo", 'd'}, {L_ACT_HI, "act_hi", 'd'},
+    {L_VISCOUS, "viscous", 'd'}, {L_D_SAMPLE, "d_sample", 'd'}, {L_D_MEAN, "d_mean", 'd'},
+    {L_Q_REF, "q_ref", 'd'}, {L_V_REF, "v_ref", 'd'}, {L_A_REF, "a_ref", 'd'},
+    {L_REC_Q, "rec_q", 'd'}, {L_REC_V, "rec_v", 'd'}, {L_REC_TAU, "rec_tau", 'd'},
+    {L_REC_APPLIED, "rec_applied", 'd'}, {L_REC_D, "rec_d", 'd'},
+    {L_REC_DHAT, "rec_dhat", 'd'}, {L_REC_DHAT2, "rec_Dhat", 'd'}, {L_REC_P, "rec_p", 'd'},
+    {L_REC_BETA, "rec_beta", 'd'},
+    {L_TAU, "tau", 'd'}, {L_APPLIED_IN, "applied_in", 'd'}, {L_CS, "cs", 'd'},
+    {L_SS, "ss", 'd'}, {L_DHAT, "dhat", 'd'}, {L_DHAT2, "Dhat", 'd'},
+    {L_PLANT_Q, "plant_q", 'd'}, {L_PLANT_V, "plant_v", 'd'},
+    {L_PLANT_APPLIED, "plant_applied", 'd'}};
+static_assert(sizeof(LOOP_BUFFERS) / sizeof(LOOP_BUFFERS[0]) == N_LOOP_BUFFERS,
+              "a name for every loop buffer");
+
+// The name of buffer ``which`` (for messages).
+const char* loop_name(int which) {
+  for (const LoopBufferName& b : LOOP_BUFFERS)
+    if (b.which == which) return b.name;
+  return "?";
+}
+
+// Whether LOOP_BUFFERS names every LoopBuffer exactly once.
+constexpr bool loop_names_ok() {
+  bool seen[N_LOOP_BUFFERS] = {};
+  for (const LoopBufferName& b : LOOP_BUFFERS) {
+    if (seen[b.which]) return false;
+    seen[b.which] = true;
+  }
+  return true;
+}
+static_assert(loop_names_ok(), "every loop buffer named once");
+
+// A key of ``buffers`` that is not a loop buffer's name, or nullptr.
+PyObject* loop_unknown(PyObject* buffers) {
+  PyObject *key, *value;
+  Py_ssize_t pos = 0;
+  while (PyDict_Next(buffers, &pos, &key, &value)) {
+    const char* name = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : nullptr;
+    bool known = false;
+    for (const LoopBufferName& b : LOOP_BUFFERS)
+      known = known || (name != nullptr && std::strcmp(name, b.name) == 0);
+    if (!known) return key;
+  }
+  return nullptr;
+}
 
 // Why run() returned (absmc/plants/mujoco_loop.py's names).
 enum LoopStop { DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE };
@@ -783,8 +870,8 @@ bool loop_check(MujocoLoopObject* self) {
   for (const Want& w : wants) {
     const bool none = self->buf[w.which] == nullptr;
     if ((none && !w.optional) || (!none && self->len[w.which] != w.n)) {
-      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d holds %zd values, "
-                   "not %zd", w.which, self->len[w.which], w.n);
+      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer '%s' holds %zd values, "
+                   "not %zd", loop_name(w.which), self->len[w.which], w.n);
       return false;
     }
   }
@@ -817,7 +904,7 @@ bool loop_check(MujocoLoopObject* self) {
 // MujocoLoop(step, functions, mj_model, mj_data, addresses, buffers, sizes, velocity_bound):
 // ``functions`` the C addresses (mj_step, _mjPRIVATE_setTlsLogHandler); ``addresses`` those
 // of the mjModel and mjData;
-// ``buffers`` a tuple in LoopBuffer's order; ``sizes`` (rows, substeps, feed_applied,
+// ``buffers`` a dict of every LOOP_BUFFERS name (no other); ``sizes`` (rows, substeps, feed_applied,
 // limited, cs_applied, ss_fault): samples recorded, MuJoCo steps per period, whether the
 // observer takes the applied τ after a clipped period, whether the plant has ranges, and
 // the indices of the applied-torque flag in cs and of the fault in ss.
@@ -828,7 +915,7 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   int feed, limited;
   double bound;
   if (!PyArg_ParseTuple(args, "O!(KK)OO(KK)O!(nnppnn)d", &StepType, &step_o, &fn_step, &fn_set,
-                        &model_o, &data_o, &m_addr, &d_addr, &PyTuple_Type, &buffers_o, &rows,
+                        &model_o, &data_o, &m_addr, &d_addr, &PyDict_Type, &buffers_o, &rows,
                         &substeps, &feed, &limited, &cs_applied, &ss_fault, &bound))
     return -1;
   if (self->step != nullptr) {
@@ -841,8 +928,13 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
     return -1;
   }
   if (fn_step == 0 || fn_set == 0 || m_addr == 0 || d_addr == 0 || rows < 2 ||
-      substeps < 1 || PyTuple_GET_SIZE(buffers_o) != N_LOOP_BUFFERS) {
+      substeps < 1) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: bad addresses or sizes");
+    return -1;
+  }
+  if (PyObject* unknown = loop_unknown(buffers_o)) {  // a missing one is named below
+    PyErr_Clear();
+    PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: no buffer is named %R", unknown);
     return -1;
   }
   Py_INCREF(step_o);
@@ -857,19 +949,23 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
              reinterpret_cast<MjSetTlsLogHandler>(static_cast<std::uintptr_t>(fn_set))};
   self->views = new std::vector<Py_buffer>(N_LOOP_BUFFERS);
   self->held = new std::vector<bool>(N_LOOP_BUFFERS, false);
-  for (int k = 0; k < N_LOOP_BUFFERS; ++k) {
-    PyObject* obj = PyTuple_GET_ITEM(buffers_o, k);
+  for (const LoopBufferName& b : LOOP_BUFFERS) {
+    const int k = b.which;
+    PyObject* obj = PyDict_GetItemString(buffers_o, b.name);  // borrowed
     self->buf[k] = nullptr;
     self->len[k] = 0;
+    if (obj == nullptr) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: no buffer '%s'", b.name);
+      return -1;
+    }
     if (obj == Py_None) continue;
     Py_buffer& view = (*self->views)[k];
     if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
       return -1;  // loop_dealloc releases what was taken
     (*self->held)[k] = true;
-    const char code = k == L_WARNINGS ? 'i' : (k >= L_PLAIN_Q && k <= L_WATCHED ? 'q' : 'd');
-    if (!holds(view, code)) {
-      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer %d has the wrong type",
-                   k);
+    if (!holds(view, b.code)) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer '%s' has the wrong type",
+                   b.name);
       return -1;
     }
     self->buf[k] = view.buf;

@@ -240,16 +240,21 @@ def test_the_loop_refuses_buffers_it_would_write_past(robots):
                         "v_ref", "a_ref")}
     loop = mujoco_loop.CompiledPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
     assert loop.run(0, 10, False)[0] == 10  # as built, it runs
-    buffers = list(loop._buffers)
+    buffers = loop.buffers
     args = (ctrl._run.native_step, mujoco_loop.mujoco_functions(), plant.model, plant.data,
             (plant.model._address, plant.data._address))
     sizes = (rows, 2, True, False, 0, 0)
-    for name, bad in (("dof", np.array([0, 1, 2, 3, 4, 99])),  # past qvel
-                      ("rec_tau", np.zeros((rows - 1, robot.nv))),  # a row short
-                      ("warnings", np.zeros(3))):  # not int32
-        tampered = list(buffers)
-        tampered[mujoco_loop.BUFFERS.index(name)] = bad
-        with pytest.raises(ValueError, match="MujocoLoop"):
-            bridge._native.MujocoLoop(*args, tuple(tampered), sizes, 1e3)
+    for name, bad, says in (("dof", np.array([0, 1, 2, 3, 4, 99]), "index maps"),  # past qvel
+                            ("rec_tau", np.zeros((rows - 1, robot.nv)), "'rec_tau' holds"),
+                            ("warnings", np.zeros(3), "'warnings' has the wrong type")):
+        with pytest.raises(ValueError, match=says):
+            bridge._native.MujocoLoop(*args, {**buffers, name: bad}, sizes, 1e3)
+    # by name: a missing buffer and an unknown one are named, whatever the order
+    without = {k: v for k, v in reversed(buffers.items()) if k != "gear"}
+    with pytest.raises(ValueError, match="no buffer 'gear'"):
+        bridge._native.MujocoLoop(*args, without, sizes, 1e3)
+    with pytest.raises(ValueError, match="no buffer is named 'gears'"):
+        bridge._native.MujocoLoop(*args, {**without, "gears": buffers["gear"]}, sizes, 1e3)
+    assert bridge._native.MujocoLoop(*args, dict(reversed(buffers.items())), sizes, 1e3)
     with pytest.raises(ValueError, match="periods"):
         loop.run(5, 11, False)  # past the records

@@ -83,7 +83,11 @@ def test_extension_refuses_malformed_model_arrays():
     with pytest.raises(ValueError, match="placements"):
         bridge._native.Model(**{**flat, "placements": flat["placements"][:, :9].copy()})
     with pytest.raises(ValueError, match="kinds"):
-        bridge._native.Model(**{**flat, "kinds": flat["kinds"].astype(float)})
+        bridge._native.Model(**{**flat, "kinds": list(flat["kinds"])})  # not a tuple
+    with pytest.raises(ValueError, match="kind 'JointModelSpherical'"):  # by name
+        bridge._native.Model(**{**flat, "kinds": ("JointModelSpherical",) + flat["kinds"][1:]})
+    with pytest.raises(ValueError, match="kind 3"):
+        bridge._native.Model(**{**flat, "kinds": (3,) + flat["kinds"][1:]})
     with pytest.raises(ValueError, match="parent"):
         bridge._native.Model(**{**flat, "parents": np.array([0, 5])})
     model = bridge._native.Model(**flat)

@@ -28,7 +28,7 @@ try:
 except ImportError:  # not built (no C++ compiler at install): the Python path
     _native = None
 
-#: Joint kinds the extension rebuilds, in its order (``enum JointKind`` in _native.cpp).
+#: Joint kinds the extension rebuilds, by Pinocchio's short names (it takes them by name).
 JOINT_KINDS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
                "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
                "JointModelRevoluteUnboundedUnaligned", "JointModelPX", "JointModelPY",
@@ -75,20 +75,21 @@ def fixable(reason: str) -> bool:
 def flatten(model: pin.Model) -> dict[str, np.ndarray] | None:
     """The numbers that rebuild ``model``'s dynamics, or ``None`` for an unknown joint kind.
 
-    Per joint after the universe: its kind (index in :data:`JOINT_KINDS`), parent, axis
+    Per joint after the universe: its kind (a name of :data:`JOINT_KINDS`), parent, axis
     (unaligned kinds; zeros otherwise), placement in its parent (rotation row by row, then
     translation [m]) and body inertia (mass [kg], centre of mass [m], rotational inertia
     about it xx, xy, yy, xz, yz, zz [kg·m²]); then the armature [kg·m²] and gravity [m/s²].
     """
     n = model.njoints - 1
-    kinds, parents = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    kinds, parents = [], np.zeros(n, np.int64)
     axes, placements, inertias = np.zeros((n, 3)), np.zeros((n, 12)), np.zeros((n, 10))
     for k, i in enumerate(range(1, model.njoints)):
         joint = model.joints[i]
         kind = joint.shortname()
         if kind not in JOINT_KINDS:
             return None
-        kinds[k], parents[k] = JOINT_KINDS.index(kind), model.parents[i]
+        kinds.append(kind)
+        parents[k] = model.parents[i]
         if kind in _WITH_AXIS:
             axes[k] = _axis(model, i)
         placement = model.jointPlacements[i]
@@ -98,7 +99,7 @@ def flatten(model: pin.Model) -> dict[str, np.ndarray] | None:
         J = inertia.inertia
         inertias[k] = (inertia.mass, *inertia.lever, J[0, 0], J[0, 1], J[1, 1], J[0, 2], J[1, 2],
                        J[2, 2])
-    return {"kinds": kinds, "parents": parents, "axes": axes, "placements": placements,
+    return {"kinds": tuple(kinds), "parents": parents, "axes": axes, "placements": placements,
             "inertias": inertias, "armature": np.array(model.armature, float),
             "gravity": np.array(model.gravity.linear, float)}
 

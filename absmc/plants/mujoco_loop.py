@@ -36,19 +36,6 @@ if TYPE_CHECKING:
     from absmc.controllers.base import Controller
     from absmc.plants.mujoco import MujocoPlant
 
-#: The loop's buffers, in the order of ``enum LoopBuffer`` in absmc/_native.cpp.
-BUFFERS = ("qpos", "qvel", "qfrc_applied", "ctrl", "qfrc_actuator", "warnings",
-           "plain_q", "plain_adr", "cos_q", "cont_adr", "dof", "motor_joint", "motor_ctrl",
-           "watched",
-           "inv_scale", "ctrl_lo", "ctrl_hi", "gain", "force_lo", "force_hi", "gear", "act_lo",
-           "act_hi",
-           "viscous", "d_sample", "d_mean",
-           "q_ref", "v_ref", "a_ref",
-           "rec_q", "rec_v", "rec_tau", "rec_applied", "rec_d", "rec_dhat", "rec_Dhat", "rec_p",
-           "rec_beta",
-           "tau", "applied_in", "cs", "ss", "dhat", "Dhat",
-           "plant_q", "plant_v", "plant_applied")
-
 #: Why :meth:`CompiledPeriods.run`'s C++ loop stopped (``enum LoopStop``).
 DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE = range(6)
 
@@ -151,12 +138,17 @@ class CompiledPeriods:
             "plant_q": plant._q, "plant_v": plant._v, "plant_applied": self._applied}
         # the loop holds these for its lifetime; it writes into the records, the plant's
         # and the controller's buffers and MuJoCo's, and reads the rest (copies if need be)
-        self._buffers = tuple(_input(name, buffers[name]) for name in BUFFERS)
-        self._loop = bridge._native.MujocoLoop(
+        self._buffers = {name: _input(name, array) for name, array in buffers.items()}
+        self._loop = bridge._native.MujocoLoop(  # the buffers by name (LOOP_BUFFERS in C++)
             controller._run.native_step, mujoco_functions(), plant.model, data,
             (plant.model._address, data._address), self._buffers,
             (rows, plant.substeps, bool(feed_applied), bool(plant._limited), CS_APPLIED,
              SS_FAULT), float(plant.velocity_bound))
+
+    @property
+    def buffers(self) -> dict[str, np.ndarray | None]:
+        """The buffers the C++ loop holds, by the names it takes them by (``LOOP_BUFFERS``)."""
+        return dict(self._buffers)
 
     def run(self, k0: int, k1: int, clipped: bool) -> tuple[int, bool, int, bool]:
         """Samples and periods k0 … k1 − 1, or fewer.
