@@ -14,7 +14,7 @@ mujoco = pytest.importorskip("mujoco")
 
 import absmc  # noqa: E402
 from absmc.compiled import bridge  # noqa: E402
-from absmc.plants import mujoco_loop  # noqa: E402
+from absmc.plants import mujoco_loop, mujoco_private  # noqa: E402
 from absmc.plants.mujoco import MujocoPlant  # noqa: E402
 from absmc.safety import Safety  # noqa: E402
 from absmc.sensors import Sensor  # noqa: E402
@@ -241,8 +241,8 @@ def test_the_loop_refuses_buffers_it_would_write_past(robots):
     loop = mujoco_loop.CompiledPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
     assert loop.run(0, 10, False)[0] == 10  # as built, it runs
     buffers = loop.buffers
-    args = (ctrl._run.native_step, mujoco_loop.mujoco_functions(), plant.model, plant.data,
-            (plant.model._address, plant.data._address))
+    args = (ctrl._run.native_step, mujoco_private.loop_functions(), plant.model, plant.data,
+            mujoco_private.raw_pointers(plant.model, plant.data))
     sizes = (rows, 2, True, False, 0, 0)
     for name, bad, says in (("dof", np.array([0, 1, 2, 3, 4, 99]), "index maps"),  # past qvel
                             ("rec_tau", np.zeros((rows - 1, robot.nv)), "'rec_tau' holds"),

@@ -9,19 +9,20 @@ keeps each message's text here instead, and the plant turns it into an error
 model's compilation, a :class:`MujocoWarning`. The compiled loop (``absmc._native``) does
 the same in C++.
 
-The hook is found in the MuJoCo library inside the mujoco package (ctypes); a MuJoCo
-without it leaves MuJoCo's own handler in place.
+The hook is MuJoCo's private API (:mod:`~absmc.plants.mujoco_private`): a mujoco without
+it, or of a release it was not tested on, leaves MuJoCo's own handler in place.
 """
 
 from __future__ import annotations
 
 import ctypes
-import functools
 import threading
 import warnings
-from pathlib import Path
 
 from absmc.errors import RobotModelError
+from absmc.plants.mujoco_private import library, log_hook
+
+__all__ = ["HANDLER", "MujocoWarning", "call", "compiled", "library", "pending", "take"]
 
 #: MuJoCo's mjtLogLevel of a warning; below it, info and debug messages (dropped: MuJoCo
 #: sends them to every handler, its own prints those of the topics enabled). An error
@@ -68,32 +69,6 @@ _HANDLER = ctypes.CFUNCTYPE(None, ctypes.POINTER(_Message))(_keep)
 HANDLER = ctypes.cast(_HANDLER, ctypes.c_void_p).value
 
 
-@functools.cache
-def library() -> ctypes.CDLL | None:
-    """The MuJoCo library inside the imported mujoco package (its bindings'), or ``None``."""
-    import mujoco
-
-    folder = Path(mujoco.__file__).parent
-    found = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
-    if not found:
-        return None
-    try:
-        return ctypes.CDLL(str(found[0]))
-    except OSError:
-        return None
-
-
-@functools.cache
-def set_handler():
-    """MuJoCo's ``_mjPRIVATE_setTlsLogHandler`` (handler address → previous one), or ``None``."""
-    lib = library()
-    hook = getattr(lib, "_mjPRIVATE_setTlsLogHandler", None) if lib is not None else None
-    if hook is not None:
-        hook.restype = ctypes.c_void_p
-        hook.argtypes = [ctypes.c_void_p]
-    return hook
-
-
 def take() -> list[str]:
     """The messages kept on this thread since the last call, oldest first (and forget them)."""
     messages = _kept.messages
@@ -112,7 +87,7 @@ def call(function, *args):
 
     Errors pass through as the bindings raise them (``mujoco.FatalError``).
     """
-    hook = set_handler()
+    hook = log_hook()
     if hook is None:
         return function(*args)
     previous = hook(HANDLER)

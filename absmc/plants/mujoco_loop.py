@@ -22,7 +22,6 @@ and end the run as in the Python loop.
 from __future__ import annotations
 
 import ctypes
-import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,7 +29,7 @@ import numpy as np
 from absmc.compiled import bridge
 from absmc.compiled.layout import CS_APPLIED, SS_FAULT, TAU_APPLIED
 from absmc.errors import DivergenceError, PlantError
-from absmc.plants import mujoco_log
+from absmc.plants import mujoco_log, mujoco_private
 
 if TYPE_CHECKING:
     from absmc.controllers.base import Controller
@@ -38,26 +37,6 @@ if TYPE_CHECKING:
 
 #: Why :meth:`CompiledPeriods.run`'s C++ loop stopped (``enum LoopStop``).
 DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE = range(6)
-
-_SYMBOLS = ("mj_step", "_mjPRIVATE_setTlsLogHandler")
-
-
-@functools.cache
-def mujoco_functions() -> tuple[int, int] | None:
-    """The C addresses of mj_step and of MuJoCo's thread-local log-handler hook, or ``None``.
-
-    From the MuJoCo library inside the imported mujoco package (the one its bindings use);
-    ``None`` when it or a symbol is not there (another MuJoCo version: the Python loop runs).
-    """
-    library = mujoco_log.library()
-    if library is None:
-        return None
-    try:
-        return tuple(ctypes.cast(getattr(library, name), ctypes.c_void_p).value
-                     for name in _SYMBOLS)
-    except AttributeError:
-        return None
-
 
 def why_not(plant: MujocoPlant, controller: Controller, sensed: bool) -> str:
     """Why this run cannot take the compiled loop, or ``""`` when it can."""
@@ -78,8 +57,9 @@ def why_not(plant: MujocoPlant, controller: Controller, sensed: bool) -> str:
         return "the disturbance has a state-dependent part other than viscous friction"
     if plant._limited != bool(np.isfinite(plant.effort_limit).any()):
         return "the plant's ranges and effort limits disagree"
-    if mujoco_functions() is None:
-        return "the mujoco package's library has no mj_step or log-handler hooks"
+    unsupported = mujoco_private.unsupported()
+    if unsupported or mujoco_private.loop_functions() is None:
+        return unsupported or "the mujoco package's library has no mj_step or log-handler hook"
     return ""
 
 
@@ -140,8 +120,8 @@ class CompiledPeriods:
         # and the controller's buffers and MuJoCo's, and reads the rest (copies if need be)
         self._buffers = {name: _input(name, array) for name, array in buffers.items()}
         self._loop = bridge._native.MujocoLoop(  # the buffers by name (LOOP_BUFFERS in C++)
-            controller._run.native_step, mujoco_functions(), plant.model, data,
-            (plant.model._address, data._address), self._buffers,
+            controller._run.native_step, mujoco_private.loop_functions(), plant.model, data,
+            mujoco_private.raw_pointers(plant.model, data), self._buffers,
             (rows, plant.substeps, bool(feed_applied), bool(plant._limited), CS_APPLIED,
              SS_FAULT), float(plant.velocity_bound))
 
