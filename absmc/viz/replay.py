@@ -116,6 +116,61 @@ def replay(robot: Robot, results: SimulationResult | Sequence[SimulationResult],
         VizError: ``frame`` is not a frame of the robot.
         OutputError: ``html_path`` cannot be written.
     """
+    runs, labels = _checked_runs(robot, results, labels, fps)
+    fid = _frame_id(robot.model, frame)
+    rate, sampled = _sampled(runs, fps)
+
+    parts, skeleton = robot_parts(robot)
+    model, data = robot.model, robot.model.createData()
+    moving = [j for j in sorted({p.joint for p in parts}) if j > 0]
+    lower, upper, spacing, label_width = _layout(model, data, sampled)
+
+    recorder = SceneRecorder()
+    vis = recorder.visualizer
+    animation = Animation()
+    slots = []
+    for i, (label, (qs, qs_ref)) in enumerate(zip(_unique_keys(labels), sampled, strict=True)):
+        slot = f"absmc/{label}"
+        slots.append(slot)
+        offset = np.eye(4)
+        offset[0, 3] = i * spacing
+        vis[slot].set_transform(offset)
+        colour = PALETTE[i % len(PALETTE)]
+        for part, q_series, rgba in (("robot", qs, None), ("ghost", qs_ref, GHOST_RGBA)):
+            _animate_robot(vis[f"{slot}/{part}"], animation, model, data, parts, moving,
+                           q_series, rgba, rate)
+        draw_path(vis[f"{slot}/path/reference"], _frame_path(model, data, fid, qs_ref),
+                  int(REFERENCE_COLOUR[1:], 16))
+        draw_path(vis[f"{slot}/path/actual"], _frame_path(model, data, fid, qs),
+                  int(colour[1:], 16))
+        centre_x = 0.5 * (lower[0] + upper[0])
+        draw_label(vis[f"{slot}/label"], labels[i], label_width,
+                   np.array([centre_x, 0.5 * (lower[1] + upper[1]), upper[2] + 0.1 * label_width]))
+    n_frames = max(len(qs) for qs, _ in sampled)
+    vis.set_animation(animation, play=True, repetitions=1)
+    scene_upper = upper + np.array([(len(runs) - 1) * spacing, 0.0, 0.4 * label_width])
+    frame_scene(vis, lower, scene_upper, azimuth=0.0 if len(runs) > 1 else 0.5)
+
+    name = model.frames[fid].name
+    out = ReplayOutput(
+        scene=recorder, title=title or f"absmc · {robot.name} · {', '.join(labels)}",
+        legend=legend_html(f"{robot.name}: end-effector frame {name!r}",
+                           _legend_entries(labels, skeleton)),
+        slots=tuple(slots), n_frames=n_frames, fps=rate, duration=(n_frames - 1) / rate,
+        skeleton=skeleton)
+    return publish(out, html_path=html_path, live=live, open_browser=open_browser,
+                   viewer=viewer, port=port)
+
+
+def _checked_runs(robot: Robot, results: SimulationResult | Sequence[SimulationResult],
+                  labels: Sequence[str] | None, fps: float
+                  ) -> tuple[list[SimulationResult], list[str]]:
+    """The runs of :func:`replay` and one label each, checked against ``robot`` and ``fps``.
+
+    Raises:
+        ConfigurationError: No runs, bad ``labels`` or ``fps``.
+        ShapeError: A run's q or q_ref does not fit ``robot``.
+    """
     runs = [results] if isinstance(results, SimulationResult) else list(results)
     if not runs:
         raise ConfigurationError("replay needs at least one SimulationResult")
@@ -130,63 +185,52 @@ def replay(robot: Robot, results: SimulationResult | Sequence[SimulationResult],
             if len(shape) != 2 or shape[1] != robot.nq or shape[0] != len(run.t):
                 raise ShapeError(f"result {label!r}: {name}.shape={shape} does not fit "
                                  f"{len(run.t)} samples of robot {robot.name!r} (nq={robot.nq})")
-    fid = _frame_id(robot.model, frame)
+    return runs, labels
+
+
+def _sampled(runs: list[SimulationResult], fps: float) -> tuple[float, list[tuple]]:
+    """The animation's frame rate [1/s], at most ``fps``, and each run's (q, q_ref) at it."""
     rate = min([fps] + [1.0 / r.dt for r in runs if r.dt > 0])
     sampled = []
     for run in runs:
         idx, _ = frame_samples(run.t, rate)
         sampled.append((run.q[idx], run.q_ref[idx]))
+    return rate, sampled
 
-    parts, skeleton = robot_parts(robot)
-    model, data = robot.model, robot.model.createData()
-    moving = [j for j in sorted({p.joint for p in parts}) if j > 0]
+
+def _layout(model: pin.Model, data: pin.Data, sampled: list[tuple]
+            ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Where the runs go: the box [lower, upper] [m] around every sampled pose.
+
+    Returns:
+        ``lower``, ``upper``, the runs' spacing along x [m] and the labels' width [m].
+    """
     lower, upper = _extent(model, data, [q for qs in sampled for q in np.vstack(qs)])
     width = upper[0] - lower[0]
-    spacing = 1.25 * width + 0.2
-    label_width = min(0.5 * width, 1.0)
+    return lower, upper, 1.25 * width + 0.2, min(0.5 * width, 1.0)
 
-    recorder = SceneRecorder()
-    vis = recorder.visualizer
-    animation = Animation()
-    slots = []
-    for i, (label, (qs, qs_ref)) in enumerate(zip(_unique_keys(labels), sampled, strict=True)):
-        slot = f"absmc/{label}"
-        slots.append(slot)
-        offset = np.eye(4)
-        offset[0, 3] = i * spacing
-        vis[slot].set_transform(offset)
-        colour = PALETTE[i % len(PALETTE)]
-        for part, q_series, rgba in (("robot", qs, None), ("ghost", qs_ref, GHOST_RGBA)):
-            node = vis[f"{slot}/{part}"]
-            draw_robot(node, model, parts, rgba)
-            poses = [joint_poses(model, data, q, moving) for q in q_series]
-            set_robot_pose(node, model, moving, poses[0])
-            for k, j in enumerate(moving):
-                add_pose_clip(animation, node[model.names[j]].path, [p[k] for p in poses], rate)
-        draw_path(vis[f"{slot}/path/reference"], _frame_path(model, data, fid, qs_ref),
-                  int(REFERENCE_COLOUR[1:], 16))
-        draw_path(vis[f"{slot}/path/actual"], _frame_path(model, data, fid, qs),
-                  int(colour[1:], 16))
-        centre_x = 0.5 * (lower[0] + upper[0])
-        draw_label(vis[f"{slot}/label"], labels[i], label_width,
-                   np.array([centre_x, 0.5 * (lower[1] + upper[1]), upper[2] + 0.1 * label_width]))
-    n_frames = max(len(qs) for qs, _ in sampled)
-    vis.set_animation(animation, play=True, repetitions=1)
-    scene_upper = upper + np.array([(len(runs) - 1) * spacing, 0.0, 0.4 * label_width])
-    frame_scene(vis, lower, scene_upper, azimuth=0.0 if len(runs) > 1 else 0.5)
 
+def _animate_robot(node, animation: Animation, model: pin.Model, data: pin.Data, parts,
+                   moving: list[int], q_series: np.ndarray, rgba, rate: float) -> None:
+    """Draw the robot at ``node`` and animate it along ``q_series`` at ``rate`` [1/s].
+
+    ``rgba`` is one colour for every part (the ghost), or ``None`` for the parts' own; each
+    moving joint gets its clip in ``animation``.
+    """
+    draw_robot(node, model, parts, rgba)
+    poses = [joint_poses(model, data, q, moving) for q in q_series]
+    set_robot_pose(node, model, moving, poses[0])
+    for k, j in enumerate(moving):
+        add_pose_clip(animation, node[model.names[j]].path, [p[k] for p in poses], rate)
+
+
+def _legend_entries(labels: list[str], skeleton: bool) -> list[tuple[str, str]]:
+    """The legend's (colour, text): each run's, the reference's, and a skeleton's note."""
     entries = [(PALETTE[i % len(PALETTE)], label) for i, label in enumerate(labels)]
     entries.append((REFERENCE_COLOUR, "reference (ghost, path)"))
     if skeleton:
         entries.append(("#888", "drawn as joints and links (no meshes)"))
-    name = model.frames[fid].name
-    out = ReplayOutput(
-        scene=recorder, title=title or f"absmc · {robot.name} · {', '.join(labels)}",
-        legend=legend_html(f"{robot.name}: end-effector frame {name!r}", entries),
-        slots=tuple(slots), n_frames=n_frames, fps=rate, duration=(n_frames - 1) / rate,
-        skeleton=skeleton)
-    return publish(out, html_path=html_path, live=live, open_browser=open_browser,
-                   viewer=viewer, port=port)
+    return entries
 
 
 def _frame_id(model: pin.Model, frame: str | None) -> int:

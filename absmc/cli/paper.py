@@ -1,0 +1,67 @@
+"""``absmc paper``: the paper's comparison on its 2-link arm."""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from absmc.cli.console import _end, _print_warnings, _safety_lines
+from absmc.cli.options import _default_out, _plant_spec
+from absmc.cli.safety import _paper_safety
+from absmc.cli.viewer import _replay, _serve
+from absmc.errors import ConfigurationError
+
+
+def _cmd_paper(args) -> int:
+    from absmc.compiled import bridge, kernels
+
+    if bridge.enabled():  # smc's kernel is compiled here, absmc's alongside (cold cache)
+        kernels.compile_in_background(kernels.absmc_step)
+    from absmc import figures
+
+    figures.import_in_background()  # while the runs go on (and wait for that compile)
+    from absmc.cli import Progress  # absmc.cli's, looked up now: callers may replace it
+    from absmc.output import run_folder
+    from absmc.paper import (
+        GMO_CONTROLLER,
+        PAPER_CONTROLLERS,
+        PaperScenario,
+        comparison_table,
+        paper_metrics,
+        run_paper,
+        write_paper_outputs,
+    )
+
+    out = args.out or _default_out("paper")
+    if args.dt > args.duration:
+        raise ConfigurationError(f"--dt {args.dt} s is longer than --duration {args.duration} s")
+    scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed,
+                             safety=_paper_safety(args), plant=_plant_spec(args))
+    controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
+    with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
+        print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
+              f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}"
+              + ("" if scenario.plant is None else f", plant {scenario.plant.describe()}"),
+              file=sys.stderr)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = run_paper(scenario, controllers, progress=Progress())
+        _print_warnings(caught)
+        from absmc.robot import Robot
+
+        metrics = paper_metrics(results)
+        paths = write_paper_outputs(run, scenario, results, metrics)
+        shown = _replay(args, Robot.paper(), results, run)
+        paths["replay.html"] = shown.html_path
+    sys.stderr.flush()
+    print()
+    print(comparison_table(metrics))
+    print()
+    print(f"wrote {len(paths)} files to {Path(out)}/ ({', '.join(paths)}) "
+          f"in {time.perf_counter() - t0:.1f} s; see {Path(out) / 'comparison.md'}", flush=True)
+    status = _end(_safety_lines(results))
+    _serve(args, shown)
+    return status

@@ -1,0 +1,277 @@
+"""The ``absmc`` argument parser: one function per subcommand, one per group of flags."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from absmc.cli.argtypes import (
+    _non_negative_float,
+    _non_negative_int,
+    _positive_float,
+    _positive_int,
+    _rate_limit,
+    _scheduler,
+    _seed,
+)
+from absmc.cli.check import _cmd_check
+from absmc.cli.info import _cmd_info
+from absmc.cli.montecarlo import _cmd_montecarlo
+from absmc.cli.options import DEFAULT_OUT
+from absmc.cli.paper import _cmd_paper
+from absmc.cli.track import _cmd_track
+
+#: Default limits of ``--to`` and ``--waypoints`` moves (velocity: the URDF's limits).
+DEFAULT_MAX_ACCELERATION = 2.0  # rad/s² or m/s²
+DEFAULT_MAX_JERK = 20.0  # rad/s³ or m/s³
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message):
+        """Print one line and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _viz_arguments(p) -> None:
+    p.add_argument("--viz", action="store_true",
+                   help="also replay the run live in Meshcat (server on 127.0.0.1)")
+    p.add_argument("--open", action="store_true", help="open the replay in a browser")
+
+
+def _robot_arguments(p) -> None:
+    p.add_argument("robot", help="example-robot-data name (ur5, panda, ...) or a .urdf path")
+    p.add_argument("--joints", default=None,
+                   help="joints to control: 'all', or names separated by commas "
+                        "(default: all but gripper fingers, wheels and mimic joints)")
+    p.add_argument("--mount-fixed", action="store_true",
+                   help="fix a floating-base robot's base to the world")
+
+
+def _realism_arguments(p, *, mass_error: float, q_noise: float, v_noise: float) -> None:
+    p.add_argument("--mass-error", type=_non_negative_float, default=mass_error,
+                   metavar="PCT", help="plant bodies' mass and inertia scaled by seeded "
+                   f"factors within ±PCT %% of the model's (default {mass_error:g})")
+    p.add_argument("--q-noise", type=_non_negative_float, default=q_noise, metavar="RAD",
+                   help=f"std of the position measurement noise [rad] (default {q_noise:g})")
+    p.add_argument("--v-noise", type=_non_negative_float, default=v_noise, metavar="RAD_S",
+                   help=f"std of the velocity measurement noise [rad/s] (default {v_noise:g})")
+
+
+def _safety_arguments(p, *, track: bool) -> None:
+    """The safety-layer flags (docs/design.md §8.5) of ``absmc track`` or ``absmc paper``."""
+    if track:
+        rate = "default 1000; none: no rate limit"
+        intro = ("the safety layer: effort saturation and a 1000 N·m/s rate limit by default; "
+                 "a fault ends the run, exit status 3")
+    else:
+        rate = "default none"
+        intro = ("the safety layer: none by default (the paper's case); any of these adds "
+                 "one, without effort saturation (the paper's arm has no meaningful effort "
+                 "limits); a fault ends the run, exit status 3")
+    g = p.add_argument_group("safety layer", intro)
+    g.add_argument("--torque-rate-limit", type=_rate_limit, default=None, metavar="NMPS",
+                   help=f"largest |dτ/dt| per joint [N·m/s], a number > 0 or none ({rate})")
+    g.add_argument("--position-margin", type=_non_negative_float, default=None, metavar="RAD",
+                   help="brake a joint moving toward its URDF position limit within RAD of "
+                        "it; past the limit: a fault")
+    vel = g.add_mutually_exclusive_group()
+    vel.add_argument("--velocity-guard", action="store_true",
+                     help="a joint faster than its URDF velocity limit is a fault")
+    vel.add_argument("--velocity-limit", type=_positive_float, default=None, metavar="RADPS",
+                     help="a joint faster than RADPS [rad/s] is a fault")
+    g.add_argument("--hold-periods", type=_non_negative_int, default=None, metavar="K",
+                   help="a non-finite measurement holds the last torque for up to K periods, "
+                        "then faults (default 5)")
+    if track:
+        g.add_argument("--no-safety", action="store_true",
+                       help="no safety layer (the plant still saturates at the effort limits "
+                            "unless --no-torque-limit)")
+
+
+def _plant_arguments(p) -> None:
+    """``absmc track``'s plant flags (``--mount-fixed`` also fixes an MJCF's free root)."""
+    g = p.add_argument_group("plant", "the simulated arm: Pinocchio's by default")
+    g.add_argument("--plant", default=None, metavar="mujoco|FILE.xml",
+                   help="mujoco: the same URDF in MuJoCo; FILE.xml: a MuJoCo model (MJCF) "
+                        "whose joints match the controller's by name")
+    g.add_argument("--joint-map", default=None, metavar="CTRL=MJCF,...",
+                   help="MJCF joints named differently, e.g. shoulder=j1,elbow=j2")
+    g.add_argument("--replace-actuators", action="store_true",
+                   help="remove the MJCF's servos on controlled joints (τ applied as joint "
+                        "force, limited by their force range)")
+
+
+def _move_limit_arguments(p) -> None:
+    p.add_argument("--max-acceleration", type=_positive_float,
+                   default=DEFAULT_MAX_ACCELERATION, metavar="RADPS2",
+                   help="acceleration limit of --to/--waypoints moves [rad/s²] "
+                        f"(default {DEFAULT_MAX_ACCELERATION:g})")
+    p.add_argument("--max-jerk", type=_positive_float, default=DEFAULT_MAX_JERK,
+                   metavar="RADPS3", help="jerk limit of --to/--waypoints moves [rad/s³] "
+                   f"(default {DEFAULT_MAX_JERK:g})")
+
+
+def _file_arguments(p) -> None:
+    """How a trajectory file's spline ends and what follows it (docs/design.md §11)."""
+    from absmc.trajectories.files import END_MODES
+    from absmc.trajectories.spline import BOUNDARY_CONDITIONS
+
+    p.add_argument("--bc", choices=BOUNDARY_CONDITIONS, default=BOUNDARY_CONDITIONS[0],
+                   help="end conditions of a file's spline without velocity columns: "
+                        "not-a-knot (default: derivatives from the data), natural (zero "
+                        "acceleration at the ends) or clamped (at rest at the ends)")
+    p.add_argument("--end", choices=END_MODES, default=END_MODES[0],
+                   help="after a file's last point: stop (default: a smooth stop to rest "
+                        "within --max-acceleration and --max-jerk) or exact (hold the last "
+                        "point; a file that ends moving is then infeasible)")
+
+
+def _trajectory_arguments(p) -> None:
+    """``absmc track``'s trajectory flags, in place of its sinusoids."""
+    g = p.add_argument_group("trajectory", "instead of the sinusoids, from rest at home; an "
+                             "infeasible one is refused (exit status 2)")
+    which = g.add_mutually_exclusive_group()
+    which.add_argument("--to", default=None, metavar="Q1,...,QN",
+                       help="time-optimal jerk-limited move from home to these joint "
+                            "positions [rad or m], at the URDF velocity limits")
+    which.add_argument("--waypoints", type=Path, default=None, metavar="FILE",
+                       help="such a move from home through a waypoints file (.csv or .npz)")
+    which.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
+                       help="a timed trajectory file (.csv or .npz), joined from home")
+    _move_limit_arguments(g)
+    _file_arguments(g)
+    g.add_argument("--allow-infeasible", action="store_true",
+                   help="run a trajectory over the limits anyway (a warning line)")
+
+
+def _paper_parser(sub) -> None:
+    """Add ``absmc paper`` to ``sub``: the paper's scenario, its safety flags, the viewer."""
+    p = sub.add_parser("paper", help="reproduce the paper's 2-link comparison",
+                       description="Run conventional SMC, adaptive backstepping SMC and "
+                       "NDO + ABSMC on the paper's scenario; write metrics.json, "
+                       "comparison.md, figures and run.npz.")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT / 'paper'})")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the random disturbance (a whole number ≥ 0)")
+    p.add_argument("--duration", type=_positive_float, default=10.0, help="run length [s]")
+    p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
+    p.add_argument("--momentum-observer", action="store_true",
+                   help="add a fourth run, ndo_absmc_gmo: NDO + ABSMC with the generalised "
+                        "momentum observer instead of the NDO (K_O = rate of the NDO's "
+                        "slowest mode; not in the paper)")
+    p.add_argument("--plant", choices=("mujoco",), default=None,
+                   help="run the arm in MuJoCo (the same URDF) instead of Pinocchio")
+    _safety_arguments(p, track=False)
+    _viz_arguments(p)
+    p.set_defaults(func=_cmd_paper)
+
+
+def _track_parser(sub) -> None:
+    """Add ``absmc track`` to ``sub``: robot, run, plant, trajectory, controllers, safety."""
+    p = sub.add_parser("track", help="track sinusoids on any URDF arm",
+                       description="Track per-joint sinusoids about a home pose inside the "
+                       "limits under the paper's disturbance pattern, with torque saturation; "
+                       "compare ndo_absmc with absmc by default.")
+    _robot_arguments(p)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/track-ROBOT)")
+    p.add_argument("--duration", type=_positive_float, default=None,
+                   help="run length [s] (default 10; with a trajectory: its duration + 1)")
+    p.add_argument("--dt", type=_positive_float, default=1e-3, help="control period [s]")
+    p.add_argument("--payload", type=_non_negative_float, default=0.0,
+                   help="point mass at the tool in the plant only [kg]")
+    _plant_arguments(p)
+    _trajectory_arguments(p)
+    p.add_argument("--controller", default=None,
+                   help="controller(s), comma-separated: smc, absmc, ndo_absmc "
+                        "(default: ndo_absmc,absmc)")
+    p.add_argument("--gains", default=None,
+                   help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the random disturbance (a whole number ≥ 0)")
+    p.add_argument("--no-torque-limit", action="store_true",
+                   help="do not saturate at the URDF effort limits (neither the plant nor "
+                        "the safety layer)")
+    _realism_arguments(p, mass_error=0.0, q_noise=0.0, v_noise=0.0)
+    p.add_argument("--encoder-counts", type=int, default=0,
+                   help="encoder counts per revolution (0: no quantisation)")
+    p.add_argument("--delay", type=_non_negative_int, default=0, metavar="STEPS",
+                   help="measurement delay in control periods (shorter than the run)")
+    _safety_arguments(p, track=True)
+    p.add_argument("--realtime", action="store_true",
+                   help="then run the first controller once more through absmc.loop at "
+                        "wall-clock rate and print its jitter percentiles (nothing written)")
+    _viz_arguments(p)
+    p.set_defaults(func=_cmd_track)
+
+
+def _montecarlo_parser(sub) -> None:
+    """Add ``absmc montecarlo`` to ``sub``: robot, trials, realism, controllers, cluster."""
+    p = sub.add_parser("montecarlo", help="seeded trials of model error, noise and disturbance",
+                       description="N seeded trials (plant mass/inertia error, sensor noise, "
+                       "random disturbance) per controller, on a Dask cluster (local by "
+                       "default); percentiles table, trials.csv and a box plot.")
+    _robot_arguments(p)
+    p.add_argument("-n", type=int, default=20, help="number of trials")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/montecarlo-ROBOT)")
+    p.add_argument("--duration", type=_positive_float, default=5.0, help="trial length [s]")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of trial 0 (trial i: seed + i), a whole number ≥ 0")
+    _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
+    p.add_argument("--controller", default="ndo_absmc,absmc", help="controllers, comma-separated")
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: a LocalCluster here)")
+    p.add_argument("--workers", type=_positive_int, default=2,
+                   help="LocalCluster worker processes (≥ 1)")
+    p.set_defaults(func=_cmd_montecarlo)
+
+
+def _check_parser(sub) -> None:
+    """Add ``absmc check`` to ``sub``: robot, trajectory file, move limits, torque rate."""
+    p = sub.add_parser("check", help="is a trajectory feasible on a robot? (no controller)",
+                       description="Print the feasibility report (position and velocity "
+                       "limits, the end at rest, the RNEA torque against the effort limits "
+                       "and its rate against --torque-rate-limit) of what absmc track would "
+                       "run: the trajectory joined from rest at home, stopped after its end, "
+                       "and write feasibility.png. Exit status 0: feasible; 1: infeasible; "
+                       "2: bad input.")
+    _robot_arguments(p)
+    p.add_argument("file", type=Path, help="a trajectory file (.csv or .npz)")
+    p.add_argument("--waypoints", action="store_true",
+                   help="FILE holds waypoints: check the move from home through them")
+    p.add_argument("--payload", type=_non_negative_float, default=0.0,
+                   help="point mass at the tool [kg] in the torque needed")
+    p.add_argument("--dt", type=_positive_float, default=1e-3,
+                   help="sampling period [s] (and the moves' period)")
+    _move_limit_arguments(p)
+    _file_arguments(p)
+    p.add_argument("--torque-rate-limit", type=_rate_limit, default=1000.0, metavar="NMPS",
+                   help="largest |dτ/dt| per joint [N·m/s], a number > 0 or none (default "
+                        "1000, absmc track's safety layer)")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/check-ROBOT)")
+    p.set_defaults(func=_cmd_check)
+
+
+def _info_parser(sub) -> None:
+    """Add ``absmc info`` to ``sub``: the robot."""
+    p = sub.add_parser("info", help="joints, limits, masses and default gains of a robot")
+    _robot_arguments(p)
+    p.set_defaults(func=_cmd_info)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``absmc`` argument parser."""
+    parser = _Parser(prog="absmc", description="Adaptive backstepping sliding mode control "
+                     "with a nonlinear disturbance observer, for URDF arms.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _paper_parser(sub)
+    _track_parser(sub)
+    _montecarlo_parser(sub)
+    _check_parser(sub)
+    _info_parser(sub)
+    return parser
