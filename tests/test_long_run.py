@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import absmc
-from absmc.track import track_setup
+from absmc.track import DEFAULT_SAFETY, track_setup
 
 
 @pytest.mark.slow
@@ -15,7 +15,8 @@ def test_ten_minutes_on_the_ur5_without_drift(robot_copy):
     setup = track_setup(robot, seed=0, duration=600.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = absmc.simulate(absmc.NDOABSMC(robot), setup.reference, duration=600.0,
+        ctrl = absmc.NDOABSMC(robot, safety=DEFAULT_SAFETY)  # as absmc track runs it
+        res = absmc.simulate(ctrl, setup.reference, duration=600.0,
                              disturbance=setup.disturbance, q0=setup.q0, substeps=1,
                              torque_limit=True)
     n = len(res.t)

@@ -10,6 +10,7 @@ from example_robot_data.robots_loader import ROBOTS
 import absmc
 from absmc.cli import main
 from absmc.track import (
+    DEFAULT_SAFETY,
     EffortLimitWarning,
     TrackScenario,
     check_reference_within_limits,
@@ -60,8 +61,9 @@ def test_short_track_on_every_fixed_base_arm(name, robot_copy):
 def ur5_runs(robot_copy):
     robot = robot_copy("ur5")
     out = {}
-    for payload in (0.0, 2.0):
-        setup, _, res = run_track(robot, TrackScenario(payload_kg=payload))
+    for payload in (0.0, 2.0):  # as `absmc track ur5` runs: behind its default layer
+        setup, _, res = run_track(robot, TrackScenario(payload_kg=payload,
+                                                       safety=DEFAULT_SAFETY))
         out[payload] = (track_metrics(setup, res), res)
     return out
 
