@@ -15,7 +15,7 @@ import pytest
 import reference_impl as ref
 
 import absmc
-from absmc.compiled import bridge, kernels
+from absmc.compiled import bridge, linalg
 from absmc.compiled.layout import O_PARENT, chain_parents, lower_triangular_ones, tree_parents
 
 BAXTER_ARMS = [f"{side}_{joint}" for side in ("left", "right")
@@ -79,8 +79,8 @@ def tree_solve(A, parents, heps, b):
     """(A + hεX)⁻¹ b by the kernels' factors, and whether every pivot was positive."""
     n = len(b)
     F, g, x = np.zeros((n, n)), np.zeros(n), np.zeros(n)
-    ok = kernels._tree_factor(A, parents, heps, F, g)
-    kernels._tree_solve(F, parents, g, b, x)
+    ok = linalg._tree_factor(A, parents, heps, F, g)
+    linalg._tree_solve(F, parents, g, b, x)
     return x, ok
 
 
@@ -175,8 +175,8 @@ def test_the_inertia_test_says_whether_an_eigenvalue_exceeds_a_bound():
         P = random_spd(rng, parents) - 2.0 * np.eye(n)  # indefinite
         for scale in (0.5, -0.5):
             top = np.linalg.eigvalsh(2 * scale * P)[-1]
-            assert kernels._may_exceed(P, scale, parents, top * (1 - 1e-9), Z, g)
-            assert not kernels._may_exceed(P, scale, parents, top * (1 + 1e-9), Z, g)
+            assert linalg._may_exceed(P, scale, parents, top * (1 - 1e-9), Z, g)
+            assert not linalg._may_exceed(P, scale, parents, top * (1 + 1e-9), Z, g)
 
 
 def test_the_observer_takes_the_controllers_tree_and_a_standalone_one_a_chain(robot):
