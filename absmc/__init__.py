@@ -12,6 +12,7 @@ from absmc.controllers import (
     AdaptiveBacksteppingSMC,
     Controller,
     make_controller,
+    register,
 )
 from absmc.disturbances import (
     ConstantDisturbance,
@@ -97,5 +98,6 @@ __all__ = [
     "make_controller",
     "paper_disturbance",
     "paper_reference",
+    "register",
     "simulate",
 ]

@@ -14,14 +14,24 @@ from pathlib import Path
 
 import numpy as np
 
+from absmc.controllers import CONTROLLERS, controller_label
 from absmc.simulate import SimulationResult
 
 #: Line colour per controller, so every figure uses the same one.
 COLOURS = {"smc": "tab:orange", "absmc": "tab:green", "ndo_absmc": "tab:blue",
            "ndo_absmc_gmo": "tab:purple"}
-LABELS = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
-          "ndo_absmc": "NDO + adaptive backstepping SMC",
-          "ndo_absmc_gmo": "momentum observer + adaptive backstepping SMC"}
+
+
+def __getattr__(name: str):
+    if name == "LABELS":  # the labels are the controllers' own now
+        import warnings
+
+        warnings.warn("absmc.figures.LABELS is deprecated: each controller class has its "
+                      "label (Controller.label; absmc.controllers.controller_label(name)), a "
+                      "run its result's label (absmc.paper.method_labels() for the paper's)",
+                      DeprecationWarning, stacklevel=2)
+        return {name: controller_label(name) for name in CONTROLLERS}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 #: Figures show at most this many joints (the rest are in run.npz).
@@ -75,8 +85,9 @@ def import_in_background() -> threading.Thread:
 _importing: threading.Thread | None = None
 
 
-def _label(name: str) -> str:
-    return LABELS.get(name, name)
+def _label(name: str, result: SimulationResult) -> str:
+    """What a figure calls a run: its controller's label, else the registered one's."""
+    return result.label or controller_label(name)
 
 
 def joint_axes(plt, nv: int, panels: int, height: float, title: str, **subplots_kw):
@@ -127,8 +138,8 @@ def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
         ax_q.plot(first.t, first.q_ref[:, j], "k--", lw=1.2, label="reference")
         ax_v.plot(first.t, first.v_ref[:, j], "k--", lw=1.2, label="reference")
         for name, res in results.items():
-            ax_q.plot(res.t, res.q[:, j], color=COLOURS.get(name), lw=1, label=_label(name))
-            ax_v.plot(res.t, res.v[:, j], color=COLOURS.get(name), lw=0.8, label=_label(name))
+            ax_q.plot(res.t, res.q[:, j], color=COLOURS.get(name), lw=1, label=_label(name, res))
+            ax_v.plot(res.t, res.v[:, j], color=COLOURS.get(name), lw=0.8, label=_label(name, res))
         ax_q.set_ylabel(f"q{j + 1} [rad]")
         ax_v.set_ylabel(f"dq{j + 1}/dt [rad/s]")
         ax_v.set_xlabel("t [s]")
@@ -147,7 +158,7 @@ def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, p
     for j, (ax,) in enumerate(blocks):
         for name, res in results.items():
             ax.semilogy(res.t, np.abs(res.z1[:, j]) + 1e-12, color=COLOURS.get(name), lw=0.8,
-                        label=_label(name))
+                        label=_label(name, res))
         ax.axhline(tolerances[j], color="k", ls=":", lw=1, label="2 % settling band")
         ax.set_ylim(1e-7, 1)
         ax.set_xlabel("t [s]")
@@ -169,7 +180,7 @@ def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
             ax = blocks[j][i]
             ax.plot(res.t, res.tau[:, j], color=COLOURS.get(name), lw=0.5)
             ax.set_ylabel(f"τ{j + 1} [N·m]")
-            ax.set_title(f"{_label(name)}, joint {j + 1}", fontsize=9)
+            ax.set_title(f"{_label(name, res)}, joint {j + 1}", fontsize=9)
     for block in blocks:
         block[-1].set_xlabel("t [s]")
     return save_figure(fig, path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from absmc.controllers import NDOABSMC
+from absmc.controllers import CONTROLLERS, NDOABSMC
 from absmc.gains import Gains
 from absmc.joints import mimic_joints
 from absmc.robot import Robot
@@ -17,8 +17,8 @@ def _fmt(x: float) -> str:
 def robot_info(robot: Robot) -> str:
     """A text report of a robot.
 
-    Joints with their slices and limits, masses, controlled and locked joints, and the
-    default gains.
+    Joints with their slices and limits, masses, controlled and locked joints, the
+    default gains and the registered controllers.
     """
     m = robot.model
     lines = [f"robot {robot.name}: nq = {robot.nq}, nv = {robot.nv}, "
@@ -63,6 +63,8 @@ def robot_info(robot: Robot) -> str:
                  + (f" ({path.reason})" if path.reason else ""))
     lines.append("default gains (Gains.for_robot, docs/design.md §7 rule): "
                  + ", ".join(f"{k}={_gain(v)}" for k, v in gains.to_dict().items()))
+    lines.append("controllers (--controller): " + ", ".join(
+        f"{name} ({cls.label})" if cls.label else name for name, cls in CONTROLLERS.items()))
     return "\n".join(lines)
 
 

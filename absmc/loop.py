@@ -259,9 +259,9 @@ def run_loop(
     sleeps until ``spin`` before the next start and spins on ``clock`` for the rest. A
     period whose work (``on_period`` included) ends after t0 + (k+1)·h is late; the next
     one then starts at once, and the grid is kept: deadlines are absolute, so a loop that
-    falls behind catches up rather than drifts. A controller that reports a fault (its
-    ``fault`` attribute, :attr:`CompiledController.fault`, is not ``None``) ends the loop
-    after that period's write, as ``late_limit`` late periods in a row do; the report's
+    falls behind catches up rather than drifts. An absmc controller that reports a fault
+    (its :attr:`~absmc.controllers.Controller.fault` is not ``None``) ends the loop after
+    that period's write, as ``late_limit`` late periods in a row do; the report's
     ``fault`` says which, when and why.
 
     Args:
@@ -308,12 +308,7 @@ def run_loop(
     except BaseException as first:
         _close(interface, first)
         raise
-    try:
-        _close(interface, None)
-    except BaseException as error:
-        if fault is not None:
-            error.add_note(f"the loop had stopped on a fault: {fault}")
-        raise
+    _close_at_end(interface, fault)
     jitter, compute = record.percentiles(periods)
     return LoopReport(period=h, periods=periods, late=late, max_consecutive_late=worst,
                       jitter=jitter, compute=compute, fault=fault, paced=paced)
@@ -323,16 +318,16 @@ def _periods(controller, reference, interface, h: float, n: int, paced: bool,
              late_limit: int, on_period, spin: float, clock, sleep,
              record: _Timings) -> tuple[int, int, int, LoopFault | None]:
     """The loop of :func:`run_loop`: (periods run, late, most late in a row, the fault)."""
+    from absmc.controllers.base import Controller
+
     reports_applied = hasattr(interface, "tau_applied")
-    faults = hasattr(controller, "fault")
+    ours = isinstance(controller, Controller)  # it declares its fault (None by default)
     checked = _torque_check(controller)
     late = in_a_row = worst = 0
     q, v = interface.read()
     q_d, v_d, a_d = reference(0.0)
-    from absmc.controllers.base import Controller
-
     start = {"tau0": interface.tau_measured} if (
-        isinstance(controller, Controller) and hasattr(interface, "tau_measured")) else {}
+        ours and hasattr(interface, "tau_measured")) else {}
     controller.reset(q, v, **start)
     controller(q, v, q_d, v_d, a_d)  # warm-up: a first call's one-off costs
     controller.reset(q, v, **start)
@@ -370,8 +365,9 @@ def _periods(controller, reference, interface, h: float, n: int, paced: bool,
                 return k + 1, late, worst, LoopFault(t, None, "late", in_a_row)
         else:
             in_a_row = 0
-        if faults and controller.fault is not None:
-            return k + 1, late, worst, _controller_fault(controller.fault, t, in_a_row)
+        if ours and controller.fault is not None:  # a SafetyFault
+            fault = controller.fault
+            return k + 1, late, worst, LoopFault(fault.time, fault.joint, fault.cause, in_a_row)
     return n, late, worst, None
 
 
@@ -470,10 +466,17 @@ def _period(controller, interface, period: float | None) -> float:
     return float(h)
 
 
-def _controller_fault(fault, t: float, in_a_row: int) -> LoopFault:
-    """The loop's fault for a controller's ``fault`` (a SafetyFault) seen at ``t`` [s]."""
-    return LoopFault(time=float(getattr(fault, "time", t)), joint=getattr(fault, "joint", None),
-                     cause=str(getattr(fault, "cause", fault)), count=in_a_row)
+def _close_at_end(interface, fault: LoopFault | None) -> None:
+    """Call ``interface.close()`` after a normal end or a fault; its error propagates.
+
+    The error then gets a note naming ``fault``, when the loop had stopped on one.
+    """
+    try:
+        _close(interface, None)
+    except BaseException as error:
+        if fault is not None:
+            error.add_note(f"the loop had stopped on a fault: {fault}")
+        raise
 
 
 def _torque_check(controller) -> Callable | None:

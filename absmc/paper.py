@@ -24,7 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from absmc import figures
-from absmc.controllers import NDOABSMC, Controller, make_controller
+from absmc.controllers import (
+    CONTROLLERS,
+    NDOABSMC,
+    Controller,
+    controller_label,
+    make_controller,
+)
 from absmc.disturbances import paper_disturbance
 from absmc.gains import Gains
 from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
@@ -60,9 +66,29 @@ PAPER_REPORTED = {
                   "chatter_amplitude_Nm": [0.02, 0.01]},
 }
 
-METHOD_NAMES = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
-                "ndo_absmc": "NDO + adaptive backstepping SMC",
-                GMO_CONTROLLER: "momentum observer + adaptive backstepping SMC"}
+#: The label of :data:`GMO_CONTROLLER`'s runs (the classes' own are their ``label``).
+GMO_LABEL = "momentum observer + adaptive backstepping SMC"
+
+
+def method_label(name: str) -> str:
+    """What the tables and notes call a run: its controller's label (or ``name``)."""
+    return GMO_LABEL if name == GMO_CONTROLLER else controller_label(name)
+
+
+def method_labels() -> dict[str, str]:
+    """The label of every registered controller and of :data:`GMO_CONTROLLER`, by name."""
+    return {name: method_label(name) for name in (*CONTROLLERS, GMO_CONTROLLER)}
+
+
+def __getattr__(name: str):
+    if name == "METHOD_NAMES":  # the labels are the controllers' own now
+        import warnings
+
+        warnings.warn("absmc.paper.METHOD_NAMES is deprecated: each controller class has "
+                      "its label (Controller.label); absmc.paper.method_label(name)",
+                      DeprecationWarning, stacklevel=2)
+        return method_labels()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -157,8 +183,8 @@ def paper_controller(name: str, robot: Robot, scenario: PaperScenario) -> Contro
     Args:
         name: One of :data:`PAPER_CONTROLLERS`, or :data:`GMO_CONTROLLER`: NDO + ABSMC
             with a :class:`MomentumObserver` whose K_O is :func:`scenario_momentum_gain`;
-            its ``name`` is set to :data:`GMO_CONTROLLER` so its results are labelled
-            apart from the NDO's.
+            its ``name`` is set to :data:`GMO_CONTROLLER` and its ``label`` to
+            :data:`GMO_LABEL`, so that its results are labelled apart from the NDO's.
         robot: The controller's model.
         scenario: The scenario; the controller runs behind its safety layer, if any.
 
@@ -171,7 +197,7 @@ def paper_controller(name: str, robot: Robot, scenario: PaperScenario) -> Contro
     observer = MomentumObserver(scenario_momentum_gain(scenario), scenario.dt)
     ctrl = NDOABSMC(robot, scenario.gains, scenario.dt, observer=observer,
                     safety=scenario.safety)
-    ctrl.name = GMO_CONTROLLER
+    ctrl.name, ctrl.label = GMO_CONTROLLER, GMO_LABEL
     return ctrl
 
 
@@ -278,7 +304,7 @@ def comparison_table(metrics: dict[str, Metrics]) -> str:
             paper_v = _pair(p["velocity_settling_time_s"], "{:.1f}")
             paper_chat = f"±{_pair(p['chatter_amplitude_Nm'])}"
         rows.append(
-            f"| {METHOD_NAMES.get(name, name)} | {paper_q} | "
+            f"| {method_label(name)} | {paper_q} | "
             f"{_settle_cell(m, False)} | {paper_v} | "
             f"{_settle_cell(m, True)} | {paper_chat} | "
             f"±{_pair(m.chatter_amplitude_Nm, '{:.3g}')} | {_pair(m.rms_error_rad, '{:.1e}')} | "
@@ -308,7 +334,7 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
     notes = []
     for name, m in metrics.items():
         p = PAPER_REPORTED.get(name)
-        label = METHOD_NAMES.get(name, name)
+        label = method_label(name)
         if p is None:
             notes.append(_momentum_observer_note(scenario, metrics, name, label))
             continue

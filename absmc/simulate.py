@@ -33,6 +33,8 @@ class SimulationResult:
 
     Attributes:
         controller: The controller's short name.
+        label: Its human name in figures and tables (:attr:`Controller.label`); empty
+            when it has none.
         robot: The robot's name.
         joint_names: Names of the velocity coordinates (nv,).
         dt: Control period h in [s].
@@ -74,6 +76,7 @@ class SimulationResult:
     torque_limit_violations: int = 0
     info: dict = field(default_factory=dict)
     d_lumped: np.ndarray | None = None
+    label: str = ""
 
     ARRAYS = ("t", "q", "v", "q_ref", "v_ref", "a_ref", "z1", "tau", "tau_applied", "d",
               "d_hat", "D_hat")
@@ -106,22 +109,12 @@ class SimulationResult:
 MAX_RECORD_BYTES = 8 * 2**30
 
 
-def simulate(
-    controller: Controller,
-    reference: Reference,
-    *,
-    duration: float = 10.0,
-    disturbance: Disturbance | None = None,
-    q0=None,
-    v0=None,
-    plant: Robot | Plant | None = None,
-    substeps: int = 4,
-    torque_limit: bool | np.ndarray = False,
-    velocity_bound: float = 1e3,
-    sensor: Sensor | None = None,
-    progress: Callable[[float], None] | None = None,
-    feed_applied: bool = True,
-) -> SimulationResult:
+def simulate(controller: Controller, reference: Reference, *, duration: float = 10.0,
+             disturbance: Disturbance | None = None, q0=None, v0=None,
+             plant: Robot | Plant | None = None, substeps: int = 4,
+             torque_limit: bool | np.ndarray = False, velocity_bound: float = 1e3,
+             sensor: Sensor | None = None, progress: Callable[[float], None] | None = None,
+             feed_applied: bool = True) -> SimulationResult:
     """Run ``controller`` in closed loop on ``plant`` tracking ``reference``.
 
     Args:
@@ -157,6 +150,48 @@ def simulate(
         DivergenceError: A state became non-finite or left the bound; names time and joint.
         ShapeError: The controller returned no vector of nv real numbers.
     """
+    _check_run(controller, duration)
+    plant, mismatch = _plant(plant, controller, disturbance, substeps, torque_limit,
+                             velocity_bound)
+    run = _start(controller, reference, plant, duration, q0, v0, sensor, feed_applied)
+    end, violations = _periods(controller, plant, run, progress, feed_applied)
+    if progress is not None:
+        progress(1.0)
+    return _result(controller, plant, run, end, violations,
+                   mismatch or violations and not feed_applied, feed_applied)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What :func:`simulate` prepares before the first period.
+
+    Attributes:
+        n_steps: The number of periods N.
+        t: Sample times (N+1,) [s].
+        times: The same, as a list of floats.
+        rec: The records by name, (N+1, n) each, filled as the run goes.
+        stream: The sensor's measurement stream, or ``None`` for the exact state.
+        live: The controller's :meth:`~Controller.estimate_buffers`.
+        disturbed: Whether the plant has a disturbance.
+        saturates: Whether the plant has an effort limit.
+        momentum: The plant's :meth:`~absmc.plants.Plant.lumped_records`.
+        fast: The plant's :meth:`~absmc.plants.Plant.compiled_periods`, or ``None``.
+    """
+
+    n_steps: int
+    t: np.ndarray
+    times: list
+    rec: dict
+    stream: object
+    live: tuple | None
+    disturbed: bool
+    saturates: bool
+    momentum: tuple | None
+    fast: object
+
+
+def _check_run(controller: Controller, duration: float) -> None:
+    """A ConfigurationError unless ``controller`` is a Controller and ``duration`` fits it."""
     if not isinstance(controller, Controller):
         raise ConfigurationError(f"controller = {type(controller).__name__} object: simulate "
                                  "runs an absmc.Controller (a subclass implementing law())")
@@ -165,13 +200,15 @@ def simulate(
         raise ConfigurationError(f"duration = {duration!r} must be a finite number > 0 [s]")
     if h > duration:
         raise ConfigurationError(f"control period dt = {h} s is longer than the run ({duration} s)")
-    model = controller.robot
-    plant, mismatch = _plant(plant, controller, disturbance, substeps, torque_limit,
-                             velocity_bound)
-    if (plant.nq, plant.nv) != (model.nq, model.nv):
-        raise ShapeError(f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model "
-                         f"has nq={model.nq}, nv={model.nv}")
 
+
+def _records(model: Robot, reference: Reference, duration: float, h: float
+             ) -> tuple[int, np.ndarray, dict]:
+    """N, the sample times and the empty records of a run, the reference sampled in them.
+
+    Raises:
+        ConfigurationError: The records would take more than :data:`MAX_RECORD_BYTES`.
+    """
     n_steps = int(round(duration / h))
     rows = n_steps + 1
     record = rows * 8 * (2 * model.nq + 10 * model.nv + 1)  # the result's arrays [bytes]
@@ -185,6 +222,17 @@ def simulate(
         ("q", model.nq), ("v", model.nv), ("tau", model.nv), ("tau_applied", model.nv),
         ("d", model.nv), ("d_hat", model.nv), ("D_hat", model.nv))}
     rec["q_ref"], rec["v_ref"], rec["a_ref"] = reference.sample(t_rec, model.nq, model.nv)
+    return n_steps, t_rec, rec
+
+
+def _start(controller: Controller, reference: Reference, plant: Plant, duration: float,
+           q0, v0, sensor: Sensor | None, feed_applied: bool) -> _Run:
+    """The records, both resets at (q0, q̇0) and the plant's compiled periods, if any."""
+    model, h = controller.robot, controller.dt
+    if (plant.nq, plant.nv) != (model.nq, model.nv):
+        raise ShapeError(f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model "
+                         f"has nq={model.nq}, nv={model.nv}")
+    n_steps, t_rec, rec = _records(model, reference, duration, h)
     q = model.check_q(rec["q_ref"][0] if q0 is None else q0, "q0").copy()
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
     if sensor is not None:
@@ -194,7 +242,6 @@ def simulate(
     controller.reset(q, v, tau0=plant.holding_torque())  # bumpless (docs/design.md §8.5)
     # d̂ and D̂ as buffers the controller updates in place, else read after each step
     live = controller.estimate_buffers()
-    d_hat_buffer, D_hat_buffer = (None, None) if live is None else live
     if live is not None:
         for name, buffer in zip(("d_hat", "D_hat"), live, strict=True):
             if buffer is None:
@@ -202,38 +249,63 @@ def simulate(
     disturbed = plant.disturbance is not None
     if not disturbed:
         rec["d"][:] = 0.0
-    saturates = np.isfinite(plant.effort_limit).any()
-    violations = 0
-    report_every = max(1, rows // 100)
-    rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
-        "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
-    # p = M q̇ and β = Cᵀ q̇ − G at the samples, for the lumped d of a plant of its own
-    momentum = (None if not mismatch or isinstance(plant, PinocchioPlant) else
-                (np.full((rows, model.nv), np.nan), np.full((rows, model.nv), np.nan)))
+    momentum = plant.lumped_records(n_steps + 1)  # filled by a compiled loop, if any
     # the periods in one compiled loop where the plant has one (docs/design.md §8.7)
     fast = plant.compiled_periods(controller, rec, feed_applied=feed_applied,
                                   sensed=stream is not None, momentum=momentum)
-    times = t_rec.tolist()
-    q_refs, v_refs, a_refs = rec["q_ref"], rec["v_ref"], rec["a_ref"]
-    clipped = False  # whether the last period's applied τ differs from the commanded one
-    guarded = getattr(controller, "safety", None) is not None
-    end = n_steps  # the last sample: earlier when the safety layer faults
-    k = 0
-    while True:
-        if fast is not None and k < n_steps:
-            chunk_end = min(n_steps, k + report_every)
-            k, clipped, added, faulted = fast.run(k, chunk_end, clipped)
+    return _Run(n_steps, t_rec, t_rec.tolist(), rec, stream, live, disturbed,
+                bool(np.isfinite(plant.effort_limit).any()), momentum, fast)
+
+
+def _periods(controller: Controller, plant: Plant, run: _Run, progress, feed_applied: bool
+             ) -> tuple[int, int]:
+    """The run's periods: (its last sample, the periods that clipped τ).
+
+    Chunks of about 1 % of the run in the plant's compiled loop when it has one, a sample
+    it leaves (the last one, say) in :func:`_python_periods`; all in that one without.
+    """
+    n_steps, fast = run.n_steps, run.fast
+    every = max(1, (n_steps + 1) // 100)
+    k, clipped, violations = 0, False, 0
+    while fast is not None and k < n_steps:
+        chunk_end = min(n_steps, k + every)
+        k, clipped, added, faulted = fast.run(k, chunk_end, clipped)
+        violations += added
+        if progress is not None:
+            progress(k / n_steps)
+        if faulted:  # sample k is recorded; the run ends on the fault
+            if run.saturates:
+                run.rec["tau_applied"][k] = plant.saturate(run.rec["tau"][k])
+            return k, violations
+        if k < chunk_end:  # sample k is left to Python
+            k, clipped, added, ended = _python_periods(controller, plant, run, k, k + 1,
+                                                       clipped, progress, feed_applied, every)
             violations += added
-            if progress is not None:
-                progress(k / n_steps)
-            if faulted:  # sample k is recorded; the run ends on the fault
-                end = k
-                if saturates:
-                    rec_applied[k] = plant.saturate(rec_tau[k])
-                break
-            if k == chunk_end < n_steps:
-                continue
-            # else sample k here: the last one, or one the compiled step left to Python
+            if ended:
+                return k, violations
+    k, _, added, _ = _python_periods(controller, plant, run, k, n_steps + 1, clipped, progress,
+                                     feed_applied, every)
+    return k, violations + added
+
+
+def _python_periods(controller: Controller, plant: Plant, run: _Run, k0: int, k1: int,
+                    clipped: bool, progress, feed_applied: bool, every: int
+                    ) -> tuple[int, bool, int, bool]:
+    """Samples k0 … k1 − 1 of the run in Python, each followed by its period but the last.
+
+    ``clipped``: whether the period before sample k0 clipped τ; progress is reported at
+    the samples that are multiples of ``every``. Returns (k, clipped, violations, ended):
+    the next sample, whether the last period clipped τ, the periods that did, and whether
+    the run ended at sample k (the last sample, or the safety layer's fault).
+    """
+    model, n_steps, stream, saturates = controller.robot, run.n_steps, run.stream, run.saturates
+    disturbed, live, rec, times = run.disturbed, run.live, run.rec, run.times
+    d_hat_buffer, D_hat_buffer = (None, None) if live is None else live
+    rec_q, rec_v, rec_tau, rec_applied, rec_d, rec_dh, rec_Dh = (rec[name] for name in (
+        "q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat"))
+    q_refs, v_refs, a_refs = rec["q_ref"], rec["v_ref"], rec["a_ref"]
+    guarded, violations = controller.safety is not None, 0
+    for k in range(k0, k1):
         t, q_d, v_d, a_d = times[k], q_refs[k], v_refs[k], a_refs[k]
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
         if stream is not None:
@@ -262,59 +334,59 @@ def simulate(
                 rec_dh[k] = d_hat_buffer
             if D_hat_buffer is not None:
                 rec_Dh[k] = D_hat_buffer
-        if guarded and controller.fault is not None:  # the run ends on the fault
-            end = k
-        if k == end:  # the last sample's torque is never applied
+        # the run ends here (the last sample's torque is never applied), or on the fault
+        if k == n_steps or guarded and controller.fault is not None:
             if saturates:
                 rec_applied[k] = plant.saturate(tau)
-            break
+            return k, clipped, violations, True
         plant.advance(tau)
         if saturates:
             rec_applied[k] = plant.tau_applied
             violations += plant.saturated
             clipped = feed_applied and plant.saturated
-        if progress is not None and k % report_every == 0:
+        if progress is not None and k % every == 0:
             progress(k / n_steps)
-        k += 1
-    if progress is not None:
-        progress(1.0)
-    if end < n_steps:
+    return k1, clipped, violations, False
+
+
+def _result(controller: Controller, plant: Plant, run: _Run, end: int, violations: int,
+            lumped: bool, feed_applied: bool) -> SimulationResult:
+    """The run's result, its records cut at sample ``end`` (a fault's, or N).
+
+    ``lumped``: whether to record d_lumped (a plant not the controller's model, or τ
+    clipped and not fed back).
+    """
+    model, rec, t_rec = controller.robot, run.rec, run.t
+    if end < run.n_steps:
         rec = {name: array[:end + 1] for name, array in rec.items()}
-        rec_q, rec_tau, rec_applied = rec["q"], rec["tau"], rec["tau_applied"]
         t_rec = t_rec[:end + 1]
-    if not saturates:  # τ was applied as commanded
-        rec_applied[:] = rec_tau
+    if not run.saturates:  # τ was applied as commanded
+        rec["tau_applied"][:] = rec["tau"]
     if model.is_vector_space:
-        rec["z1"] = rec_q - rec["q_ref"]  # q ⊖ q_d
+        rec["z1"] = rec["q"] - rec["q_ref"]  # q ⊖ q_d
     else:
         rec["z1"] = np.array([model.difference(qd, qk)
-                              for qd, qk in zip(rec["q_ref"], rec_q, strict=True)])
+                              for qd, qk in zip(rec["q_ref"], rec["q"], strict=True)])
     d_lumped = None
-    if mismatch or violations and not feed_applied:
-        fed = rec_applied if feed_applied else rec_tau
-        d_lumped = (_lumped_disturbance(model, plant.robot, rec, fed)
-                    if isinstance(plant, PinocchioPlant) else
-                    _one_step_disturbance(model, rec, fed, h, momentum))
+    if lumped:
+        fed = rec["tau_applied"] if feed_applied else rec["tau"]
+        d_lumped = plant.lumped_disturbance(model, rec, fed, controller.dt, run.momentum)
+    return SimulationResult(
+        controller=controller.name or type(controller).__name__, robot=model.name,
+        joint_names=model.dof_joint_names, dt=controller.dt, t=t_rec,
+        torque_limit_violations=violations, info=_info(controller), d_lumped=d_lumped,
+        label=controller.label, **rec)
+
+
+def _info(controller: Controller) -> dict:
+    """The run's facts: the safety layer's report and fault, the observer's diagnostics."""
     info = {}
-    if guarded:
+    if controller.safety is not None:
         info["safety"] = controller.safety_report()
         if controller.fault is not None:
             info["safety_fault"] = str(controller.fault)
-    observer = getattr(controller, "observer", None)
-    if observer is not None and hasattr(observer, "check_condition"):
-        info["observer_condition_held"] = observer.check_condition()
-        info["mdot_norm_sup"] = observer.mdot_norm_sup
-    return SimulationResult(
-        controller=controller.name or type(controller).__name__,
-        robot=model.name,
-        joint_names=model.dof_joint_names,
-        dt=h,
-        t=t_rec,
-        torque_limit_violations=violations,
-        info=info,
-        d_lumped=d_lumped,
-        **rec,
-    )
+    info.update(controller.diagnostics())
+    return info
 
 
 def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
@@ -335,49 +407,3 @@ def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,
     robot = controller.robot.copy() if plant is None else plant
     return PinocchioPlant(robot, controller.dt, disturbance=disturbance, substeps=substeps,
                           torque_limit=torque_limit, velocity_bound=velocity_bound), mismatch
-
-
-def _one_step_disturbance(model: Robot, rec: dict, fed: np.ndarray, h: float,
-                          momentum: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """The lumped d over each period, seen through the controller's model, for any plant.
-
-    y_k = (p_{k+1} − p_k)/h − τ_k − C_kᵀ q̇_k + G_k with p = M_c q̇ (docs/design.md §3.3):
-    the one-step estimate the NDO itself is built on, here from the plant's true recorded
-    state, so it needs no access to the plant's dynamics (a MuJoCo plant, a real robot). Row
-    k is the mean over period k; the last row repeats the one before. M_c q̇ is RNEA's
-    M q̈ + G at zero velocity and q̈ = q̇, minus G. ``momentum``: (p, β) rows the run
-    already has (from the controller's own passes at the true state), NaN where it has not.
-    """
-    q, v = rec["q"], rec["v"]
-    zero = np.zeros(model.nv)
-    if momentum is None:
-        p, beta = np.empty_like(v), np.empty_like(v)
-        todo = range(len(q))
-    else:
-        p, beta = (x[:len(q)] for x in momentum)
-        todo = np.flatnonzero(np.isnan(p[:, 0])).tolist()
-    for k in todo:
-        qk, vk = q[k], v[k]
-        g = model.gravity(qk)
-        p[k] = model.inverse_dynamics(qk, zero, vk) - g
-        beta[k] = model.coriolis_matrix(qk, vk).T @ vk - g
-    out = np.empty_like(rec["d"])
-    out[:-1] = (p[1:] - p[:-1]) / h - fed[:-1] - beta[:-1]
-    out[-1] = out[-2] if len(out) > 1 else 0.0
-    return out
-
-
-def _lumped_disturbance(model: Robot, plant: Robot, rec: dict, fed: np.ndarray) -> np.ndarray:
-    """M_c(q) q̈ + C_c q̇ + G_c − τ_fed at each sample, q̈ from the plant (docs/design.md §9).
-
-    The lumped d of docs/design.md §1 that an observer on the controller's model should
-    estimate when it is fed the torques ``fed`` (N+1, nv) (commanded or applied);
-    evaluated once after the run, off the control loop: ABA on the plant, RNEA on the
-    controller's model.
-    """
-    out = np.empty_like(rec["d"])
-    forcing = rec["tau_applied"] + rec["d"]
-    for k, (q, v) in enumerate(zip(rec["q"], rec["v"], strict=True)):
-        out[k] = model.inverse_dynamics(q, v, plant.forward_dynamics(q, v, forcing[k]))
-    out -= fed
-    return out

@@ -1,4 +1,5 @@
-"""The module map of docs/design.md §10 holds: imports run downward, the layout lives once.
+"""The module map of docs/design.md §10 holds: imports run downward, the layout lives once,
+no function is longer than 80 lines and no module longer than 800.
 
 Every ``import absmc...`` in the package, at module level or inside a function (type-only
 imports under ``if TYPE_CHECKING:`` excepted), goes to a module of the same or a lower
@@ -104,3 +105,62 @@ def test_the_buffer_layout_is_defined_once():
     cpp = (PACKAGE / "_native.cpp").read_text()
     assert not [name for name in LAYOUT_NAMES if name in cpp]
     assert "N_STATE" not in cpp  # the C++ step takes the buffers it is given
+
+
+#: The longest function (from its ``def`` to its end) and module in absmc/, in lines.
+MAX_FUNCTION_LINES = 80
+MAX_MODULE_LINES = 800
+#: Over the limits on purpose (none today): the test fails on any other offender and on an
+#: entry here that fits again (then delete the entry).
+KNOWN_EXCEPTIONS: set[str] = set()
+
+
+def oversized(name: str, text: str) -> dict[str, int]:
+    """Lines of module ``name`` and of each function in it (``name::Class.f``) over the limits."""
+    found = {}
+    if len(text.splitlines()) > MAX_MODULE_LINES:
+        found[name] = len(text.splitlines())
+
+    def visit(node, prefix):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                qualname = f"{prefix}{child.name}"
+                length = child.end_lineno - child.lineno + 1
+                if not isinstance(child, ast.ClassDef) and length > MAX_FUNCTION_LINES:
+                    found[f"{name}::{qualname}"] = length
+                visit(child, f"{qualname}.")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(text), "")
+    return found
+
+
+def package_oversized() -> dict[str, int]:
+    found = {}
+    for path in MODULES:
+        found.update(oversized(path.relative_to(ROOT).as_posix(), path.read_text()))
+    return found
+
+
+def test_no_function_or_module_is_too_long():
+    new = {k: v for k, v in package_oversized().items() if k not in KNOWN_EXCEPTIONS}
+    assert not new, (f"over {MAX_FUNCTION_LINES} lines a function or {MAX_MODULE_LINES} a "
+                     f"module: {new}")
+
+
+def test_every_known_exception_is_still_over():
+    fixed = KNOWN_EXCEPTIONS - package_oversized().keys()
+    assert not fixed, f"within the limits now: delete {sorted(fixed)} from KNOWN_EXCEPTIONS"
+
+
+def test_the_length_check_can_fail():
+    def function(name, lines, indent=""):
+        body = "".join(f"{indent}    x = {k}\n" for k in range(lines - 1))
+        return f"{indent}def {name}():\n{body}"
+
+    assert oversized("m.py", function("f", MAX_FUNCTION_LINES)) == {}
+    over = MAX_FUNCTION_LINES + 1
+    source = function("g", over) + "class A:\n" + function("h", over, indent="    ")
+    assert oversized("m.py", source) == {"m.py::g": over, "m.py::A.h": over}
+    assert oversized("m.py", "x = 1\n" * (MAX_MODULE_LINES + 1)) == {"m.py": MAX_MODULE_LINES + 1}

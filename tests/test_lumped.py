@@ -3,7 +3,7 @@
 import numpy as np
 
 import absmc
-from absmc.simulate import _lumped_disturbance, _one_step_disturbance
+from absmc.plants import PinocchioPlant, Plant
 
 
 def _mismatched_run(robot):
@@ -23,8 +23,8 @@ def test_lumped_disturbance_is_the_model_s_dynamics_of_the_plant_s_acceleration(
         ur5.mass_matrix(q) @ plant.forward_dynamics(q, v, ta + d) + ur5.nonlinear_effects(q, v)
         - ta for q, v, ta, d in zip(res.q, res.v, res.tau_applied, res.d, strict=True)])
     np.testing.assert_allclose(res.d_lumped, expected, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(_lumped_disturbance(ur5, plant, rec, res.tau_applied), expected,
-                               rtol=1e-10, atol=1e-10)
+    exact = PinocchioPlant(plant, res.dt).lumped_disturbance(ur5, rec, res.tau_applied, res.dt)
+    np.testing.assert_allclose(exact, expected, rtol=1e-10, atol=1e-10)
 
 
 def test_one_step_disturbance_is_the_ndo_s_one_step_estimate(ur5):
@@ -34,6 +34,7 @@ def test_one_step_disturbance_is_the_ndo_s_one_step_estimate(ur5):
     beta = np.array([ur5.coriolis_matrix(q, v).T @ v - ur5.gravity(q)
                      for q, v in zip(res.q, res.v, strict=True)])
     expected = (p[1:] - p[:-1]) / h - res.tau_applied[:-1] - beta[:-1]
-    got = _one_step_disturbance(ur5, rec, res.tau_applied, h)
+    # the default of the Plant interface, which PinocchioPlant overrides with the exact one
+    got = Plant.lumped_disturbance(PinocchioPlant(ur5, h), ur5, rec, res.tau_applied, h)
     np.testing.assert_allclose(got[:-1], expected, rtol=1e-9, atol=1e-8)
     np.testing.assert_array_equal(got[-1], got[-2])

@@ -20,6 +20,7 @@ from absmc.cli.montecarlo import _cmd_montecarlo
 from absmc.cli.options import DEFAULT_OUT
 from absmc.cli.paper import _cmd_paper
 from absmc.cli.track import _cmd_track
+from absmc.controllers import CONTROLLERS
 
 #: Default limits of ``--to`` and ``--waypoints`` moves (velocity: the URDF's limits).
 DEFAULT_MAX_ACCELERATION = 2.0  # rad/s² or m/s²
@@ -32,6 +33,11 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message):
         """Print one line and exit 2."""
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _controllers() -> str:
+    """The registered controllers' names (``absmc.controllers.register``), for a help text."""
+    return ", ".join(CONTROLLERS)
 
 
 def _viz_arguments(p) -> None:
@@ -186,7 +192,7 @@ def _track_parser(sub) -> None:
     _plant_arguments(p)
     _trajectory_arguments(p)
     p.add_argument("--controller", default=None,
-                   help="controller(s), comma-separated: smc, absmc, ndo_absmc "
+                   help=f"controller(s), comma-separated: {_controllers()} "
                         "(default: ndo_absmc,absmc)")
     p.add_argument("--gains", default=None,
                    help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
@@ -222,7 +228,8 @@ def _montecarlo_parser(sub) -> None:
     p.add_argument("--seed", type=_seed, default=0,
                    help="seed of trial 0 (trial i: seed + i), a whole number ≥ 0")
     _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
-    p.add_argument("--controller", default="ndo_absmc,absmc", help="controllers, comma-separated")
+    p.add_argument("--controller", default="ndo_absmc,absmc",
+                   help=f"controllers, comma-separated: {_controllers()}")
     p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: a LocalCluster here)")
     p.add_argument("--workers", type=_positive_int, default=2,

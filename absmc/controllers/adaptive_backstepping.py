@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from absmc.controllers.base import CompiledController
+from absmc.controllers.registry import register
 from absmc.errors import ConfigurationError
 from absmc.gains import Gains
 from absmc.observers.base import DisturbanceObserver
@@ -66,7 +67,7 @@ class AdaptiveBacksteppingSMC(CompiledController):
         self._committed(kernels.absmc_law(v, a_d, terms.C, terms.G, w, wm, cs, ov, om, os))
         tau = state.tau.copy()
         if self.observer is not None:
-            tau -= self.observer.update(v, terms, self._tau_prev)
+            tau -= self.observer.update(v, terms, self.tau_prev)
         return tau
 
     @property
@@ -86,16 +87,19 @@ class AdaptiveBacksteppingSMC(CompiledController):
         return (None if self.observer is None else self.observer.d_hat), self.state.D_hat
 
 
+@register
 class ABSMC(AdaptiveBacksteppingSMC):
     """Adaptive backstepping SMC with sgn(s) and no observer: the paper's second method."""
 
     name = "absmc"
+    label = "adaptive backstepping SMC"
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  safety: Safety | None = None):
         super().__init__(robot, gains, dt, switching="sgn", observer=None, safety=safety)
 
 
+@register
 class NDOABSMC(AdaptiveBacksteppingSMC):
     """The paper's method: NDO + adaptive backstepping SMC with a sat boundary layer.
 
@@ -107,6 +111,7 @@ class NDOABSMC(AdaptiveBacksteppingSMC):
     """
 
     name = "ndo_absmc"
+    label = "NDO + adaptive backstepping SMC"
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  observer: DisturbanceObserver | None = None, safety: Safety | None = None):

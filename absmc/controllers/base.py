@@ -112,19 +112,48 @@ class Controller(ABC):
     To write a new control law, subclass this (or :class:`CompiledController`) and
     implement :meth:`law`; it is called once per period with every dynamics term.
 
+    What the rest of absmc reads of a controller is declared here: :attr:`name`,
+    :attr:`label`, :attr:`observer`, :attr:`safety`, :attr:`fault`, :meth:`safety_report`
+    and :meth:`diagnostics`, :attr:`d_hat`, :attr:`D_hat` and :meth:`estimate_buffers`;
+    nothing else is looked up. One decorator line, :func:`absmc.controllers.register`,
+    makes a class known by its name (docs/design.md §10.1).
+
     Args:
         robot: The controller's model of the arm.
         gains: Shared gains (docs/design.md §2); :meth:`Gains.for_robot` (the rule of
             docs/design.md §7) by default.
         dt: Control period h in [s].
+        safety: The safety layer, or ``None``; only a class with :attr:`supports_safety`
+            takes one.
+
+    Raises:
+        ConfigurationError: ``dt`` is not a finite number > 0, or a safety layer was given
+            to a class that runs none.
     """
 
-    #: Short name used in outputs ("smc", "absmc", "ndo_absmc").
+    #: Short name used in outputs and by :func:`~absmc.controllers.make_controller`
+    #: ("smc", "absmc", "ndo_absmc"); a registered class's key (:func:`register`).
     name: str = ""
+    #: The human name in figures and tables ("conventional SMC"); ``name`` when empty.
+    label: str = ""
+    #: The disturbance observer whose estimate d̂ the law uses, or ``None``.
+    observer: DisturbanceObserver | None = None
+    #: The safety layer between the law and the actuators (docs/design.md §8.5), or ``None``.
+    safety: Safety | None = None
+    #: Whether the class runs a safety layer (``safety=``): :class:`CompiledController`'s
+    #: do, on every path; a plain :class:`Controller` does not.
+    supports_safety: bool = False
 
-    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3):
+    def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
+                 safety: Safety | None = None):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
+        if safety is not None and not self.supports_safety:
+            raise ConfigurationError(
+                f"{type(self).__qualname__} runs no safety layer: derive it from "
+                "absmc.controllers.CompiledController (its python path applies one too) or "
+                "run it with safety=None")
+        self.safety = safety
         self.robot = robot
         self.gains = gains if gains is not None else Gains.for_robot(robot)
         self.dt = float(dt)
@@ -202,6 +231,7 @@ class Controller(ABC):
 
     #: Whether a call is running (:class:`ConcurrentCallError` for a second one).
     _in_call = False
+    _tau_prev: np.ndarray | None = None  # τ_{k−1} (:attr:`tau_prev`)
 
     def _call(self, q, v, q_d, v_d, a_d, tau_applied) -> np.ndarray:
         """:meth:`__call__`'s period, inside its guard against a concurrent call."""
@@ -258,6 +288,15 @@ class Controller(ABC):
         """
 
     @property
+    def tau_prev(self) -> np.ndarray | None:
+        """τ_{k−1} (nv,) [N·m] over the period that just ended, as an observer takes it.
+
+        Within :meth:`law`: the caller's ``tau_applied`` when it gave one, else the τ this
+        controller returned last; ``None`` at the first call after :meth:`reset`.
+        """
+        return self._tau_prev
+
+    @property
     def d_hat(self) -> np.ndarray | None:
         """The observer's estimate d̂ (nv,) in [N·m], or ``None`` without an observer."""
         return None
@@ -275,6 +314,29 @@ class Controller(ABC):
         after each step instead.
         """
         return None
+
+    @property
+    def fault(self) -> SafetyFault | None:
+        """The safety layer's fault since reset, or ``None`` (always, without a layer)."""
+        return None
+
+    def safety_report(self) -> dict | None:
+        """The safety layer's interventions since reset, or ``None`` without a layer.
+
+        Returns:
+            ``{kind: {joint: count}}`` for each kind of :data:`absmc.safety.INTERVENTIONS`,
+            and ``"fault"``: the fault as a dict, or ``None``.
+        """
+        return None
+
+    def diagnostics(self) -> dict:
+        """Facts about the run since reset that a result's ``info`` records.
+
+        Returns:
+            The observer's :meth:`~DisturbanceObserver.diagnostics` (the NDO's design
+            condition and sup ‖Ṁ‖ [kg·m²/s]); empty without an observer.
+        """
+        return {} if self.observer is None else self.observer.diagnostics()
 
 
 class CompiledController(Controller):
@@ -298,6 +360,7 @@ class CompiledController(Controller):
         dt: Control period h in [s].
         sat: sat(s/ρ) switching (``True``) or sgn(s).
         observer: The disturbance observer, or ``None``.
+        safety: The safety layer between the law and the actuators, or ``None``.
     """
 
     #: Name of the kernel in :mod:`absmc.compiled.kernels` that computes :meth:`law`
@@ -311,6 +374,7 @@ class CompiledController(Controller):
             cls._overrides_law = True
 
     _overrides_law = False
+    supports_safety = True
 
     #: Whether the law adapts an estimate from s (D̂): the safety layer then keeps the part
     #: of s it caused out of the adaptation (docs/design.md §8.5).
@@ -319,7 +383,7 @@ class CompiledController(Controller):
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  sat: bool = False, observer: DisturbanceObserver | None = None,
                  safety: Safety | None = None):
-        super().__init__(robot, gains, dt)
+        super().__init__(robot, gains, dt, safety=safety)
         self.observer = observer
         if observer is not None:
             observer.reset(robot.nv)
@@ -327,8 +391,6 @@ class CompiledController(Controller):
         self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
                                      robot.is_vector_space, sat=sat, adapt=self.adapts,
                                      parents=tree_parents(robot.model))
-        #: The safety layer between the law and the actuators (docs/design.md §8.5), or None.
-        self.safety = safety
         if safety is not None:
             self.state.safety.configure(**safety.limits(robot, self.dt),
                                         hold_max=safety.hold_periods)
@@ -475,8 +537,13 @@ class CompiledController(Controller):
                            self.robot.dof_joint_names[int(ss[SS_FAULT_JOINT])],
                            FAULT_CAUSES[int(ss[SS_FAULT])])
 
-    def safety_report(self) -> dict:
-        """Interventions per kind and per joint since reset, and the fault (for metrics)."""
+    def safety_report(self) -> dict | None:
+        """Interventions per kind and per joint since reset, and the fault (for metrics).
+
+        ``None`` without a safety layer (:meth:`Controller.safety_report`).
+        """
+        if self.safety is None:
+            return None
         sv = self.state.safety.sv
         names = self.robot.dof_joint_names
         report = {kind: {name: int(n) for name, n in zip(names, sv[row], strict=True)}

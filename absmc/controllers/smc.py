@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from absmc.controllers.base import CompiledController
+from absmc.controllers.registry import register
 from absmc.robot import DynamicsTerms
 
 
+@register
 class SMC(CompiledController):
     """Computed-torque sliding mode control with a constant-rate reaching law.
 
@@ -22,6 +24,7 @@ class SMC(CompiledController):
     """
 
     name = "smc"
+    label = "conventional SMC"
     compiled_law = "smc_step"
 
     def estimate_buffers(self):

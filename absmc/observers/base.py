@@ -46,6 +46,15 @@ class DisturbanceObserver(ABC):
         that keeps a previous sample overrides this.
         """
 
+    def diagnostics(self) -> dict:
+        """Facts about the estimate since reset, for a run's ``info``; none by default.
+
+        Returns:
+            Names to JSON-ready values (numbers, booleans); the NDO gives its design
+            condition and sup ‖Ṁ‖ (:meth:`NonlinearDisturbanceObserver.diagnostics`).
+        """
+        return {}
+
     @abstractmethod
     def update(self, v: np.ndarray, terms: DynamicsTerms, tau_prev: np.ndarray | None
                ) -> np.ndarray:

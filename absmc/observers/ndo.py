@@ -153,6 +153,16 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
                                  "(an overflow); the observer is as it was")
         return d_hat.copy()
 
+    def diagnostics(self) -> dict:
+        """The design condition and sup ‖Ṁ‖₂ since reset (:meth:`check_condition` warns).
+
+        Returns:
+            ``observer_condition_held``: whether ε > sup ‖Ṁ‖₂ held on the samples checked;
+            ``mdot_norm_sup``: that sup ‖Ṁ‖₂ [kg·m²/s].
+        """
+        return {"observer_condition_held": self.check_condition(),
+                "mdot_norm_sup": self.mdot_norm_sup}
+
     def check_condition(self) -> bool:
         """Warn (ObserverConditionWarning) if ε ≤ sup ‖Ṁ‖₂ seen so far; return whether it held."""
         ok = self.eps > self.mdot_norm_sup

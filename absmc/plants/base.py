@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from absmc.robot import Robot
 
 
 class Plant(ABC):
@@ -107,6 +111,55 @@ class Plant(ABC):
         leaves the periods to simulate's Python loop.
         """
         return None
+
+    def lumped_records(self, rows: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Rows for the momentum terms :meth:`lumped_disturbance` reads, or ``None``.
+
+        The default (one-step) estimate reads p = M_c q̇ [N·m·s] and β = C_cᵀ q̇ − G_c
+        [N·m] at every sample: two (rows, nv) arrays of NaN that a compiled loop fills from
+        the controller's own passes at the true state (:meth:`compiled_periods`'s
+        ``momentum``); the NaN rows left are computed after the run. ``None``: the plant's
+        :meth:`lumped_disturbance` needs none.
+        """
+        return np.full((rows, self.nv), np.nan), np.full((rows, self.nv), np.nan)
+
+    def lumped_disturbance(self, model: Robot, rec: dict, fed: np.ndarray, h: float,
+                           records: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """What an observer on ``model`` should estimate at each sample (N+1, nv) [N·m].
+
+        The lumped d of docs/design.md §1 seen through the controller's model, by default
+        over each period: y_k = (p_{k+1} − p_k)/h − τ_k − C_kᵀ q̇_k + G_k with p = M_c q̇
+        (docs/design.md §3.3), the one-step estimate the NDO itself is built on, here from
+        the plant's true recorded state, so it needs no access to the plant's dynamics (a
+        MuJoCo plant, a real robot). Row k is the mean over period k; the last row repeats
+        the one before. M_c q̇ is RNEA's M q̈ + G at zero velocity and q̈ = q̇, minus G.
+
+        Args:
+            model: The controller's model.
+            rec: The run's records by name: ``q`` (N+1, nq), ``v``, ``d`` and
+                ``tau_applied`` (N+1, nv).
+            fed: The torques the observer was fed (N+1, nv) [N·m]: commanded or applied.
+            h: The control period [s].
+            records: The (p, β) rows of :meth:`lumped_records`, NaN where the run left
+                them; ``None``: all computed here.
+        """
+        q, v = rec["q"], rec["v"]
+        zero = np.zeros(model.nv)
+        if records is None:
+            p, beta = np.empty_like(v), np.empty_like(v)
+            todo = range(len(q))
+        else:
+            p, beta = (x[:len(q)] for x in records)
+            todo = np.flatnonzero(np.isnan(p[:, 0])).tolist()
+        for k in todo:
+            qk, vk = q[k], v[k]
+            g = model.gravity(qk)
+            p[k] = model.inverse_dynamics(qk, zero, vk) - g
+            beta[k] = model.coriolis_matrix(qk, vk).T @ vk - g
+        out = np.empty_like(rec["d"])
+        out[:-1] = (p[1:] - p[:-1]) / h - fed[:-1] - beta[:-1]
+        out[-1] = out[-2] if len(out) > 1 else 0.0
+        return out
 
 
 class RobotPlant(Plant):

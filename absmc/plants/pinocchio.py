@@ -98,6 +98,28 @@ class PinocchioPlant(RobotPlant):
         """C q̇ + G of the plant's model at the present state (RNEA with q̈ = 0)."""
         return self.robot.inverse_dynamics(self._q, self._v, np.zeros(self.nv))
 
+    def lumped_records(self, rows: int) -> None:
+        """None: :meth:`lumped_disturbance` is exact, from the plant's own dynamics."""
+        return None
+
+    def lumped_disturbance(self, model: Robot, rec: dict, fed: np.ndarray, h: float,
+                           records=None) -> np.ndarray:
+        """M_c(q) q̈ + C_c q̇ + G_c − τ_fed at each sample, q̈ from the plant (design §9).
+
+        The lumped d of docs/design.md §1 that an observer on the controller's model should
+        estimate when it is fed the torques ``fed`` (N+1, nv) [N·m] (commanded or applied);
+        evaluated once after the run, off the control loop: ABA on the plant, RNEA on the
+        controller's model. ``h`` and ``records`` (:meth:`Plant.lumped_disturbance`) are
+        not needed.
+        """
+        out = np.empty_like(rec["d"])
+        forcing = rec["tau_applied"] + rec["d"]
+        plant = self.robot
+        for k, (q, v) in enumerate(zip(rec["q"], rec["v"], strict=True)):
+            out[k] = model.inverse_dynamics(q, v, plant.forward_dynamics(q, v, forcing[k]))
+        out -= fed
+        return out
+
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped at the limits; τ itself without limits or when within them."""
         limit = self.limit
