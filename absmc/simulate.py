@@ -239,7 +239,7 @@ def _start(controller: Controller, reference: Reference, plant: Plant, duration:
         sensor.check_run(duration, h)  # a delay the run is too short for
     stream = None if sensor is None or sensor.ideal else sensor.stream(model)
     plant.reset(q, v, periods=n_steps)
-    controller.reset(q, v, tau0=plant.holding_torque())  # bumpless (docs/design.md §8.5)
+    controller.reset(q, v, tau0=_holding_torque(plant, model))  # bumpless (§8.5)
     # d̂ and D̂ as buffers the controller updates in place, else read after each step
     live = controller.estimate_buffers()
     if live is not None:
@@ -387,6 +387,21 @@ def _info(controller: Controller) -> dict:
             info["safety_fault"] = str(controller.fault)
     info.update(controller.diagnostics())
     return info
+
+
+def _holding_torque(plant: Plant, model: Robot) -> np.ndarray | None:
+    """The torque the plant holds at its start (:meth:`Plant.holding_torque`), checked.
+
+    Raises:
+        DivergenceError: It is not finite (the plant's dynamics at q0 are not), naming the
+            joint, at t = 0.
+    """
+    held = plant.holding_torque()
+    if held is not None and not np.all(np.isfinite(held)):
+        joint = model.dof_joint_names[int(np.flatnonzero(~np.isfinite(held))[0])]
+        raise DivergenceError(0.0, joint, "the plant's torque to hold its start state is not "
+                                          "finite (its C q̇ + G at q0 is not)")
+    return held
 
 
 def _plant(plant, controller: Controller, disturbance, substeps, torque_limit,

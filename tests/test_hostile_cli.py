@@ -436,3 +436,15 @@ def test_sigint_that_trimesh_swallows_still_interrupts(tmp_path):
     assert res.returncode == 130, res.stderr
     assert res.stderr.strip().splitlines() == ["absmc: interrupted"]
     assert res.stdout == ""  # info printed nothing: the command stopped
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path):
+    """`absmc check … | head`: stdout's pipe closes early; no traceback, SIGPIPE's status."""
+    csv = Path(__file__).resolve().parent.parent / "docs" / "examples" / "ur5_moving_ends.csv"
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line
+    with os.fdopen(write, "wb") as stdout:
+        run = subprocess.run([sys.executable, "-m", "absmc.cli", "check", "ur5", str(csv),
+                              "--out", str(tmp_path / "check")], stdout=stdout,
+                             stderr=subprocess.PIPE, text=True, timeout=300)
+    assert run.returncode == 128 + signal.SIGPIPE and run.stderr == "", run.stderr

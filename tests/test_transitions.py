@@ -132,3 +132,29 @@ def test_the_hedge_couples_the_joints_and_decays(ur5):
     assert report["shoulder_lift_joint"] > 0 and report["elbow_joint"] == 0
     assert np.abs(xis[:200, 2]).max() > 1e-3  # the elbow's s moved by the shoulder's limit
     assert np.abs(xis[-1]).max() < 1e-3 * np.abs(xis).max()  # and ξ decays once it ends
+
+
+def test_a_plant_that_cannot_say_its_holding_torque_is_named_at_the_start(ur5):
+    class Broken(absmc.plants.PinocchioPlant):
+        def holding_torque(self):
+            held = super().holding_torque()
+            held[3] = np.nan
+            return held
+
+    plant = Broken(ur5.copy(), 1e-3)
+    ref = absmc.FunctionReference(lambda t: ur5.q_home, lambda t: Z, lambda t: Z)
+    ctrl = absmc.NDOABSMC(ur5, safety=DEFAULT_SAFETY)
+    with pytest.raises(absmc.DivergenceError, match="wrist_1_joint.*hold its start") as info:
+        absmc.simulate(ctrl, ref, duration=0.01, plant=plant)
+    assert info.value.time == 0.0
+
+
+def test_without_a_layer_the_holding_torque_changes_nothing(ur5):
+    setup = track_setup(ur5, duration=0.2)
+    runs = []
+    for tau0 in (None, np.full(6, 7.0)):
+        ctrl = absmc.NDOABSMC(ur5)
+        ctrl.reset(setup.q0, tau0=tau0)
+        q_d, v_d, a_d = setup.reference(0.0)
+        runs.append(ctrl(setup.q0, Z, q_d, v_d, a_d))
+    np.testing.assert_array_equal(runs[0], runs[1])

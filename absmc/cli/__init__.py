@@ -42,6 +42,7 @@ what they share: ``options`` (output folder, robot, plant), ``safety``, ``trajec
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -72,7 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     a run (or the ``--realtime`` rehearsal) stopped on a fault, the outputs written and the
     last line on stdout naming the fault; 128 + n
     after stop signal n (130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP), with the
-    clean-up done and the line ``absmc: interrupted``.
+    clean-up done and the line ``absmc: interrupted``; 141 (SIGPIPE's) when the reader of
+    stdout went away (``absmc check … | head``), quietly, a run's folder cleaned up as on
+    any error.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -86,12 +89,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if not _stop.received:  # raised by other means than a signal
             _stop.received.append(signal.SIGINT)
+    except BrokenPipeError:  # stdout's reader is gone: nothing more can be said there
+        _silence_stdout()
+        return 128 + signal.SIGPIPE
     if _stop.received:
         number = _stop.received[0]
         how = "" if number == signal.SIGINT else f" ({signal.Signals(number).name})"
         print(f"absmc: interrupted{how}", file=sys.stderr)
         return 128 + number
     return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit raises nothing more."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 def run() -> None:
