@@ -26,6 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from fuzzing import run_batch
 
 UR5_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
               "wrist_2_joint", "wrist_3_joint")
@@ -633,16 +634,7 @@ def run(first: int, count: int, out_dir: Path) -> None:
 
 def fuzz(tmp_path: Path, first: int, count: int, timeout: float) -> list[str]:
     """Run seeds first … first + count − 1 in a limited child; its lines, checked."""
-    done = run_limited([__file__, str(first), str(count), str(tmp_path)], timeout=timeout)
-    lines = done.stdout.splitlines()
-    if done.returncode != 0:
-        last = lines[-1] if lines else "(no output)"
-        pytest.fail(f"the fuzzer process died (exit {done.returncode}) at: {last}\n"
-                    f"{done.stderr[-3000:]}")
-    other = [line for line in lines if "-> OTHER" in line]
-    assert not other, "\n".join(other)
-    assert len(lines) == count, done.stderr[-3000:]
-    return lines
+    return run_batch(__file__, first, count, tmp_path, timeout, preexec_fn=limit_child)
 
 
 def _outcomes(lines: list[str]) -> Counter:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import copy
 import resource
-import subprocess
 import sys
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -29,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fuzzing import run_batch
 
 pytest.importorskip("mujoco")
 
@@ -222,23 +222,7 @@ def _batch(tmp_path: Path, first: int, count: int, timeout: float) -> list[str]:
     """Run seeds first … first + count − 1 in one limited child process; its lines, checked."""
     cwd = tmp_path / f"cwd_{first}"
     cwd.mkdir()
-    cmd = [sys.executable, "-X", "faulthandler", __file__, str(first), str(count),
-           str(tmp_path)]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=cwd,
-                              preexec_fn=_limit)
-    except subprocess.TimeoutExpired as exc:
-        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
-        last = out.splitlines()[-1] if out else "(no output)"
-        pytest.fail(f"the fuzzer hung for {timeout} s; last mutant: {last}")
-    lines = done.stdout.splitlines()
-    if done.returncode != 0:
-        last = lines[-1] if lines else "(no output)"
-        pytest.fail(f"the fuzzer process died (exit {done.returncode}) at: {last}\n"
-                    f"{done.stderr[-3000:]}")
-    other = [line for line in lines if "-> OTHER" in line]
-    assert not other, "\n".join(other)
-    assert len(lines) == count, done.stderr[-3000:]
+    lines = run_batch(__file__, first, count, tmp_path, timeout, cwd=cwd, preexec_fn=_limit)
     assert list(cwd.iterdir()) == [], "a file in the working directory"
     return lines
 

@@ -13,7 +13,6 @@ so a SIGSEGV or a hang fails the test naming the seed and mutation that caused i
 from __future__ import annotations
 
 import copy
-import subprocess
 import sys
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fuzzing import run_batch
 
 PAPER_URDF = Path(__file__).resolve().parent.parent / "robots" / "two_link_paper.urdf"
 
@@ -172,22 +172,7 @@ def run(first: int, count: int, out_dir: Path) -> None:
 
 def fuzz(tmp_path: Path, first: int, count: int, timeout: float) -> list[str]:
     """Run seeds first … first + count − 1 in a subprocess; its lines, checked."""
-    cmd = [sys.executable, "-X", "faulthandler", __file__, str(first), str(count), str(tmp_path)]
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired as exc:
-        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
-        last = out.splitlines()[-1] if out else "(no output)"
-        pytest.fail(f"the fuzzer hung for {timeout} s; last mutant: {last}")
-    lines = done.stdout.splitlines()
-    if done.returncode != 0:
-        last = lines[-1] if lines else "(no output)"
-        pytest.fail(f"the fuzzer process died (exit {done.returncode}) at: {last}\n"
-                    f"{done.stderr[-3000:]}")
-    other = [line for line in lines if "-> OTHER" in line]
-    assert not other, "\n".join(other)
-    assert len(lines) == count, done.stderr[-3000:]
-    return lines
+    return run_batch(__file__, first, count, tmp_path, timeout)
 
 
 def _outcomes(lines: list[str]) -> Counter:
