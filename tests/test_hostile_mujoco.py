@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from loops import choose_loop
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -62,17 +63,7 @@ def tiny_gain(tmp_path: Path) -> Path:
 
 def run(plant, robot, compiled: bool, duration=0.05, **options):
     """simulate() of NDO-ABSMC on ``plant``, on the compiled loop or the Python one."""
-    taken = []
-    if compiled:
-        real = plant.compiled_periods
-
-        def spy(*args, **kwargs):
-            loop = real(*args, **kwargs)
-            taken.append(loop is not None)
-            return loop
-        plant.compiled_periods = spy
-    else:
-        plant.compiled_periods = lambda *args, **kwargs: None
+    taken = choose_loop(plant, compiled)
     reference = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
     try:
         return absmc.simulate(absmc.NDOABSMC(robot), reference, duration=duration,

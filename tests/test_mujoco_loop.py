@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from loops import choose_loop
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -43,17 +44,7 @@ def run(make_plant, make_controller, reference, duration, compiled, taken=None, 
     Returns the result and ``taken``, the list that gets True when the compiled loop ran.
     """
     plant = make_plant()
-    taken = [] if taken is None else taken
-    if compiled:
-        real = plant.compiled_periods
-
-        def spy(*args, **kwargs):
-            loop = real(*args, **kwargs)
-            taken.append(loop is not None)
-            return loop
-        plant.compiled_periods = spy
-    else:
-        plant.compiled_periods = lambda *args, **kwargs: None
+    taken = choose_loop(plant, compiled, taken)
     result = absmc.simulate(make_controller(), reference, duration=duration, plant=plant,
                             **options)
     return result, taken
