@@ -16,14 +16,12 @@ from absmc.compiled.layout import (
     SS_FAULT_SAMPLE,
     SS_HELD,
     SS_HOLD_MAX,
-    SV_EFFORT,
     SV_GRAV,
     SV_LAST,
     SV_N_HOLD,
     SV_N_POS,
     SV_N_RATE,
     SV_N_SAT,
-    SV_STEP,
     ControllerState,
     tree_parents,
 )
@@ -508,9 +506,8 @@ class CompiledController(Controller):
         if ss[SS_FAULT] == 0.0 and ss[SS_HELD] > ss[SS_HOLD_MAX]:
             ss[SS_FAULT], ss[SS_FAULT_JOINT] = FAULT_MEASUREMENT, self._bad_joint(q, v)
             ss[SS_FAULT_SAMPLE] = ss[SS_COUNT]
-        if ss[SS_FAULT] != 0.0:
-            target = np.clip(sv[SV_GRAV], -sv[SV_EFFORT], sv[SV_EFFORT])
-            sv[SV_LAST] += np.clip(target - sv[SV_LAST], -sv[SV_STEP], sv[SV_STEP])
+        if ss[SS_FAULT] != 0.0:  # the fault torque with q̇ unknown: G alone, at the rate limit
+            kernels().safe_torque(np.zeros(self.robot.nv), sv[SV_GRAV].copy(), self.state.w, sv)
         if self.observer is not None:
             self.observer.skip_sample()
         ss[SS_COUNT] += 1.0
