@@ -8,7 +8,8 @@ RMS and the largest sent torque rate, from the first period on (the first agains
 torque the arm held at the start, docs/design.md §8.5).
 
     python scripts/transitions.py            # about a minute
-    python scripts/transitions.py --duration 5
+    python scripts/transitions.py --duration 3
+    python scripts/transitions.py --no-hedge # the layer without the hedge ξ, to compare
 
 Targets: settling ≤ 1.2 ×, steady RMS ≤ 1.5 × the no-layer run's; the 3 s run's RMS ≤ 1e-3
 rad and torque rate ≤ 1000 N·m/s.
@@ -85,7 +86,12 @@ def rate_run(robot, duration: float = 3.0) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="run length [s]")
+    parser.add_argument("--no-hedge", action="store_true",
+                        help="the adaptive law integrates all of s, as without the hedge ξ "
+                             "(docs/design.md §8.5): what the hedge buys")
     args = parser.parse_args()
+    if args.no_hedge:
+        absmc.AdaptiveBacksteppingSMC.adapts = False  # ξ stays 0 (read at construction)
     warnings.simplefilter("ignore", absmc.track.EffortLimitWarning)
     robot = absmc.load_robot("ur5")
     track_setup(robot)  # loads what the runs share before the first is timed
