@@ -158,3 +158,13 @@ def test_without_a_layer_the_holding_torque_changes_nothing(ur5):
         q_d, v_d, a_d = setup.reference(0.0)
         runs.append(ctrl(setup.q0, Z, q_d, v_d, a_d))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_a_measurement_fault_names_the_joint_whose_position_is_not_finite(ur5):
+    ctrl = _limited(ur5, hold_periods=0)
+    q0 = ur5.q_home + 0.1
+    ctrl.reset(q0)
+    bad = q0.copy()
+    bad[2] = np.nan  # the velocity is finite: the elbow's position is what is bad
+    ctrl(bad, Z, ur5.q_home, Z, Z)
+    assert ctrl.fault.cause == "measurement not finite" and ctrl.fault.joint == "elbow_joint"
