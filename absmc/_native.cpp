@@ -1,12 +1,12 @@
-// absmc._native: Pinocchio's passes and a control step kernel in one compiled call, and the
+// absmc._native: Pinocchio's passes and a control step's stages in one compiled call, and the
 // simulator's RK4 step around Pinocchio's ABA (docs/design.md §8).
 //
 // From Python, one control step costs three calls into Pinocchio's bindings (CRBA, Coriolis
-// matrix, gravity) and one into the numba kernel of the law; each crossing costs about as
-// much as the small linear algebra behind it. Here a Step object runs the same three
+// matrix, gravity) and one into each compiled stage of the step; each crossing costs about
+// as much as the small linear algebra behind it. Here a Step object runs the same three
 // Pinocchio algorithms, instantiated from Pinocchio's headers, on its own model and data,
-// then calls the law's kernel (a numba cfunc, absmc/compiled/kernels.py) through its C
-// address: one Python call per control period.
+// then calls the stages of the law, the observer and the safety layer (numba cfuncs,
+// absmc/compiled/pieces.py) through their C addresses: one Python call per control period.
 //
 // The model is rebuilt here from the numbers of the Python one (joint kinds, parents,
 // placements, inertias, armature, gravity; absmc/compiled/bridge.py flattens it), so nothing of
@@ -101,13 +101,25 @@ namespace {
 using Model = pin::ModelTpl<double, 0, absmc_native::ArmJointCollectionTpl>;
 using Data = pin::DataTpl<double, 0, absmc_native::ArmJointCollectionTpl>;
 
-// The law's kernel: (q, q̇, q_d, q̇_d, q̈_d, M, C, G, state, nq, nv) -> status. M and C are
-// Pinocchio's column-major matrices; ``state`` points to the kernel's own buffers, in the
-// order its Python owner gave them (absmc/compiled/layout.py says what they hold; this module
-// does not need to know).
-using LawKernel = std::int64_t (*)(const double*, const double*, const double*, const double*,
-                                   const double*, const double*, const double*, const double*,
-                                   double* const*, std::int64_t, std::int64_t);
+// A stage of a control period (absmc/compiled/pieces.py): (frame, own, q, q̇, q_d, q̇_d, q̈_d,
+// M, C, G, nq, nv) -> int64. ``frame`` and ``own`` point to three buffers each (rows,
+// matrices, scalars: the frame's, and the stage owner's; absmc/compiled/layout.py and each
+// owner's file say what they hold, this module does not need to know). M and C are
+// Pinocchio's column-major matrices.
+using StageFn = std::int64_t (*)(double* const*, double* const*, const double*, const double*,
+                                 const double*, const double*, const double*, const double*,
+                                 const double*, const double*, std::int64_t, std::int64_t);
+
+// The stages, in the order a period runs them, by the names Python gives them
+// (absmc/compiled/pieces.py STAGES): start, law and commit are required.
+enum Stage {
+  START, GUARD, ESTIMATE, LAW, LAW_COMMIT, OBSERVER_COMMIT, COMMIT, SHAPE, HEDGE, N_STAGES
+};
+constexpr std::pair<const char*, Stage> STAGE_NAMES[] = {
+    {"start", START}, {"guard", GUARD}, {"estimate", ESTIMATE}, {"law", LAW},
+    {"law_commit", LAW_COMMIT}, {"observer_commit", OBSERVER_COMMIT}, {"commit", COMMIT},
+    {"shape", SHAPE}, {"hedge", HEDGE}};
+static_assert(sizeof(STAGE_NAMES) / sizeof(STAGE_NAMES[0]) == N_STAGES, "a name per stage");
 
 // Joint kinds. Python names them by Pinocchio's short names (KIND_NAMES below;
 // absmc/compiled/bridge.py's JOINT_KINDS lists the same names), never by number.
@@ -362,22 +374,21 @@ PyTypeObject ModelType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 struct StepObject {
   PyObject_HEAD
   ModelObject* owner;       // keeps the model alive
-  Data* data;          // this step's own workspace
-  LawKernel law;
+  Data* data;               // this step's own workspace
   bool vector_space;        // z1 = q − q_d; else z1 = q ⊖ q_d (pin::difference) here
-  Py_buffer z1;             // where q ⊖ q_d goes (nv values)
-  bool has_z1;
-  std::vector<Py_buffer>* views;  // the kernel's state buffers, held for its lifetime
-  std::vector<double*>* state;    // their addresses, as the kernel takes them
+  double* z1;               // the frame's z1 row (nv values)
+  std::int64_t nonfinite;   // the status of a period whose estimate or law is not finite
+  StageFn stage[N_STAGES];  // nullptr: the stage is absent
+  double* frame[3];         // the frame's buffers
+  double* own[N_STAGES][3];  // each stage's owner's buffers
+  std::vector<Py_buffer>* views;  // every buffer taken, held for the Step's lifetime
 };
 
 void step_dealloc(StepObject* self) {
   if (self->views != nullptr) {
     for (Py_buffer& view : *self->views) PyBuffer_Release(&view);
   }
-  if (self->has_z1) PyBuffer_Release(&self->z1);
   delete self->views;
-  delete self->state;
   delete self->data;
   Py_XDECREF(self->owner);
   Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
@@ -396,55 +407,104 @@ bool take_writable(PyObject* obj, Py_buffer* view, const char* what) {
   return true;
 }
 
-// Step(model, law_address, vector_space, z1, state): ``z1`` a writable float64 buffer of nv
-// values (the kernel's z1, written here when q is not in a vector space); ``state`` a tuple of
-// writable float64 buffers handed to the kernel, in order. Their sizes are the Python owner's
-// to check (absmc.compiled.layout.ControllerState.check_sizes).
+// The three buffers of the tuple ``buffers`` into ``out`` (held in self->views); false with a
+// Python error set otherwise.
+bool take_three(StepObject* self, PyObject* buffers, double** out, const char* what) {
+  if (!PyTuple_Check(buffers) || PyTuple_GET_SIZE(buffers) != 3) {
+    PyErr_Format(PyExc_ValueError, "absmc._native.Step: %s must be a tuple of 3 buffers", what);
+    return false;
+  }
+  for (Py_ssize_t k = 0; k < 3; ++k) {
+    Py_buffer view;
+    if (!take_writable(PyTuple_GET_ITEM(buffers, k), &view, what)) return false;
+    self->views->push_back(view);
+    out[k] = static_cast<double*>(view.buf);
+  }
+  return true;
+}
+
+// The stage named ``name`` (a str), or N_STAGES with a Python error set.
+Stage stage_of(PyObject* name) {
+  const char* text = PyUnicode_Check(name) ? PyUnicode_AsUTF8(name) : nullptr;
+  if (text != nullptr) {
+    for (const auto& [known, stage] : STAGE_NAMES)
+      if (std::strcmp(known, text) == 0) return stage;
+  }
+  PyErr_Format(PyExc_ValueError, "absmc._native.Step: no stage %R", name);
+  return N_STAGES;
+}
+
+// Each entry of ``stages`` {name: (address, (rows, matrices, scalars))} into the Step.
+bool take_stages(StepObject* self, PyObject* stages) {
+  PyObject *name, *entry;
+  Py_ssize_t pos = 0;
+  while (PyDict_Next(stages, &pos, &name, &entry)) {
+    const Stage stage = stage_of(name);
+    if (stage == N_STAGES) return false;
+    unsigned long long address;
+    PyObject* buffers;
+    if (!PyArg_ParseTuple(entry, "KO", &address, &buffers)) return false;
+    if (address == 0) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.Step: stage %R has address 0", name);
+      return false;
+    }
+    self->stage[stage] = reinterpret_cast<StageFn>(static_cast<std::uintptr_t>(address));
+    if (!take_three(self, buffers, self->own[stage], "every stage's buffers")) return false;
+  }
+  for (Stage required : {START, LAW, COMMIT}) {
+    if (self->stage[required] == nullptr) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.Step: stage '%s' is required",
+                   STAGE_NAMES[required].first);
+      return false;
+    }
+  }
+  return true;
+}
+
+// Step(model, vector_space, z1, frame, stages, nonfinite): ``z1`` the frame's z1 row (nv
+// values, written here when q is not in a vector space); ``frame`` the frame's three
+// buffers; ``stages`` {name: (C address, the owner's three buffers)}; ``nonfinite`` the status
+// of a period whose estimate or law is not finite. Buffer sizes are the Python owner's to check
+// (absmc.compiled.compose.ComposedState.check_sizes).
 int step_init(StepObject* self, PyObject* args, PyObject*) {
-  PyObject *model_o, *z1_o, *state_o;
-  unsigned long long address;
+  PyObject *model_o, *z1_o, *frame_o, *stages_o;
   int vector_space;
-  if (!PyArg_ParseTuple(args, "O!KpOO!", &ModelType, &model_o, &address, &vector_space, &z1_o,
-                        &PyTuple_Type, &state_o))
+  long long nonfinite;
+  if (!PyArg_ParseTuple(args, "O!pOOO!L", &ModelType, &model_o, &vector_space, &z1_o, &frame_o,
+                        &PyDict_Type, &stages_o, &nonfinite))
     return -1;
   auto* owner = reinterpret_cast<ModelObject*>(model_o);
   if (!ready(owner)) return -1;
-  if (address == 0) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.Step: the law's address is 0");
-    return -1;
-  }
-  if (self->owner != nullptr || self->views != nullptr || self->has_z1) {
+  if (self->owner != nullptr || self->views != nullptr) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.Step is initialised once");
     return -1;
   }
   const Py_ssize_t nv = owner->model->nv;
-  if (!take_writable(z1_o, &self->z1, "z1")) return -1;
-  self->has_z1 = true;
-  if (self->z1.len != nv * 8) {
+  self->views = new std::vector<Py_buffer>();
+  self->views->reserve(3 * (N_STAGES + 2));
+  Py_buffer z1;
+  if (!take_writable(z1_o, &z1, "z1")) return -1;
+  self->views->push_back(z1);
+  if (z1.len != nv * 8) {
     PyErr_Format(PyExc_ValueError, "absmc._native.Step: z1 must hold %zd values", nv);
     return -1;  // step_dealloc releases what was taken
   }
-  const Py_ssize_t n_state = PyTuple_GET_SIZE(state_o);
-  self->views = new std::vector<Py_buffer>();
-  self->views->reserve(n_state);
-  self->state = new std::vector<double*>();
-  for (Py_ssize_t k = 0; k < n_state; ++k) {
-    Py_buffer view;
-    if (!take_writable(PyTuple_GET_ITEM(state_o, k), &view, "every state buffer")) return -1;
-    self->views->push_back(view);
-    self->state->push_back(static_cast<double*>(view.buf));
-  }
+  self->z1 = static_cast<double*>(z1.buf);
+  if (!take_three(self, frame_o, self->frame, "the frame") || !take_stages(self, stages_o))
+    return -1;
   Py_INCREF(model_o);
   self->owner = owner;
   self->data = new Data(*owner->model);
-  self->law = reinterpret_cast<LawKernel>(static_cast<std::uintptr_t>(address));
   self->vector_space = vector_space != 0;
+  self->nonfinite = nonfinite;
   return 0;
 }
 
 // One control period of a Step at (q, q̇) against (q_d, q̇_d, q̈_d), every pointer to a vector
 // of the model's size: q ⊖ q_d when q is not in a vector space, Pinocchio's three passes,
-// then the law's kernel. Returns the kernel's status.
+// then the stages (absmc/compiled/compose.py run_stages runs the same sequence from Python):
+// start (a status other than 0 ends the period); guard (its fault torque ends it); estimate
+// and law, nothing committed unless both are finite; the commits; shape; hedge.
 std::int64_t step_compute(StepObject* self, const double* q, const double* v, const double* q_d,
                           const double* v_d, const double* a_d) {
   const Model& m = *self->owner->model;
@@ -452,18 +512,31 @@ std::int64_t step_compute(StepObject* self, const double* q, const double* v, co
   const Eigen::Map<const Eigen::VectorXd> qm(q, m.nq), vm(v, m.nv);
   if (!self->vector_space) {
     const Eigen::Map<const Eigen::VectorXd> q_dm(q_d, m.nq);
-    Eigen::Map<Eigen::VectorXd> z1(static_cast<double*>(self->z1.buf), m.nv);
+    Eigen::Map<Eigen::VectorXd> z1(self->z1, m.nv);
     pin::difference(m, q_dm, qm, z1);
   }
   pin::crba(m, d, qm);
   pin::computeCoriolisMatrix(m, d, qm, vm);
   pin::computeGeneralizedGravity(m, d, qm);
-  return self->law(q, v, q_d, v_d, a_d, d.M.data(), d.C.data(), d.g.data(),
-                   self->state->data(), m.nq, m.nv);
+  const double *M = d.M.data(), *C = d.C.data(), *G = d.g.data();
+  auto run = [&](Stage stage) {
+    return self->stage[stage](self->frame, self->own[stage], q, v, q_d, v_d, a_d, M, C, G,
+                              m.nq, m.nv);
+  };
+  const std::int64_t status = run(START);
+  if (status != 0) return status;
+  if (self->stage[GUARD] != nullptr && run(GUARD) != 0) return 0;
+  bool ok = self->stage[ESTIMATE] == nullptr || run(ESTIMATE) != 0;
+  ok = run(LAW) != 0 && ok;
+  if (!ok) return self->nonfinite;
+  for (Stage stage : {LAW_COMMIT, OBSERVER_COMMIT, COMMIT, SHAPE, HEDGE})
+    if (self->stage[stage] != nullptr) run(stage);
+  return 0;
 }
 
-// Step.run(q, v, q_d, v_d, a_d) -> status: the kernel's (0 OK, 1 bad input), or −1 when an
-// input is not a C-contiguous float64 vector of the model's size (nothing computed).
+// Step.run(q, v, q_d, v_d, a_d) -> status: the period's (0 OK, else its start's or
+// ``nonfinite``), or −1 when an input is not a C-contiguous float64 vector of the model's size
+// (nothing computed).
 PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
   if (self->owner == nullptr) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.Step was not initialised");
@@ -486,7 +559,7 @@ PyObject* step_run(StepObject* self, PyObject* const* args, Py_ssize_t nargs) {
 PyMethodDef step_methods[] = {
     {"run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(step_run)),
      METH_FASTCALL,
-     "run(q, v, q_d, v_d, a_d) -> status: Pinocchio's passes, then the law's kernel."},
+     "run(q, v, q_d, v_d, a_d) -> status: Pinocchio's passes, then the step's stages."},
     {nullptr, nullptr, 0, nullptr}};
 
 PyTypeObject StepType = {PyVarObject_HEAD_INIT(nullptr, 0)};
@@ -1230,7 +1303,7 @@ PyMODINIT_FUNC PyInit__native(void) {
                   "A Pinocchio model rebuilt from absmc.compiled.bridge.flatten's arrays.", model_init,
                   model_dealloc, model_methods, model_getset) ||
       !ready_type(StepType, "absmc._native.Step",
-                  "One control period: Pinocchio's passes and the law's kernel.", step_init,
+                  "One control period: Pinocchio's passes and the step's stages.", step_init,
                   step_dealloc, step_methods) ||
       !ready_type(PlantType, "absmc._native.Plant",
                   "The simulator's RK4 step with Pinocchio's ABA.", plant_init,

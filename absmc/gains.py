@@ -14,6 +14,7 @@ is checked per joint when the gains are made.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -36,30 +37,19 @@ _GAIN_DOCS = {
 
 
 @dataclass(frozen=True)
-class Gains:
-    """The gains of the three controllers and the observer; shared across methods.
+class LawGains:
+    """A law's gains: a frozen value, validated when made (docs/design.md §10.1).
 
-    Every field is a positive float or a tuple of positive floats, one per joint.
-    Construction validates them and raises :class:`~absmc.errors.GainsError` naming the
-    failed condition.
-
-    Attributes:
-        c1: Backstepping gain c1 in [1/s] (paper eq. 12).
-        k1: Sliding-surface gain k1 in [1/s]: s = k1 z1 + z2 (paper §3.2).
-        gamma: Reaching gain γ in [1/s] (paper eq. 15).
-        delta: Switching factor δ; the switching term is δ γ sat(s/ρ) in [rad/s²].
-        eta: Adaptation gain η of dD̂/dt = η M⁻ᵀ s (paper §3.3).
-        rho: Boundary-layer width ρ in [rad/s] (paper eq. 16).
-        eps: Observer gain ε of the NDO in [kg·m²/s] (paper eq. 5, 7); one number.
+    Every field is a positive float or a tuple of positive floats, one per joint (a field
+    of :attr:`SCALARS` one number). A law's file declares its gains as a subclass with
+    its fields, their :attr:`DOCS` (what each is, with units, for the refusals) and its
+    default rule :meth:`for_robot`; :meth:`check` adds conditions of the law's own.
     """
 
-    c1: float | tuple[float, ...] = 4.0
-    k1: float | tuple[float, ...] = 6.0
-    gamma: float | tuple[float, ...] = 8.0
-    delta: float | tuple[float, ...] = 1.0
-    eta: float | tuple[float, ...] = 20.0
-    rho: float | tuple[float, ...] = 0.8
-    eps: float = 80.0
+    #: What each gain is, with its units (named in every refusal).
+    DOCS: ClassVar[dict[str, str]] = {}
+    #: Gains that must be one number for every joint.
+    SCALARS: ClassVar[tuple[str, ...]] = ()
 
     def __post_init__(self):
         for f in fields(self):
@@ -72,27 +62,23 @@ class Gains:
                 raise GainsError(f"gain {f.name} = {value!r} is not finite")
             if np.any(arr <= 0):
                 raise GainsError(f"gain {f.name} = {value!r} must be > 0 "
-                                 f"({_GAIN_DOCS[f.name]})")
+                                 f"({self.DOCS.get(f.name, f.name)})")
             object.__setattr__(self, f.name, float(arr) if arr.ndim == 0 else tuple(arr.tolist()))
-        if isinstance(self.eps, tuple):
-            raise GainsError("gain eps must be one number: the NDO's convergence proof needs "
-                             "L = ε X M⁻¹ with a scalar ε (docs/design.md §3)")
+            if f.name in self.SCALARS and arr.ndim:
+                raise GainsError(f"gain {f.name} must be one number "
+                                 f"({self.DOCS.get(f.name, f.name)})")
         sizes = {len(v) for v in self._values() if isinstance(v, tuple)}
         if len(sizes) > 1:
             raise GainsError(f"per-joint gains have different lengths {sorted(sizes)}")
-        lam = np.asarray(self.c1) + np.asarray(self.k1)
-        qdet = np.asarray(self.gamma) * lam
-        if np.any(qdet <= 0.25):
-            i = int(np.flatnonzero(np.atleast_1d(qdet <= 0.25))[0])
-            raise GainsError(
-                "gains break Q ≻ 0 (docs/design.md §2): need γ (c1 + k1) > 1/4, got "
-                f"{float(np.atleast_1d(qdet)[i]):.4g} (joint index {i})"
-            )
+        self.check()
+
+    def check(self) -> None:
+        """Raise GainsError when the law's own conditions fail; none by default."""
 
     def _values(self):
         return [getattr(self, f.name) for f in fields(self)]
 
-    def replace(self, **changes) -> Gains:
+    def replace(self, **changes) -> LawGains:
         """A copy with some gains changed (validated again)."""
         return replace(self, **changes)
 
@@ -110,15 +96,87 @@ class Gains:
             out[f.name] = np.broadcast_to(value, (n,)).copy()
         return out
 
+    def to_dict(self) -> dict:
+        """Plain dict for JSON output."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def for_robot(cls, robot, q=None, **overrides) -> LawGains:
+        """The law's default gains for any arm (its rule, in docs/design.md)."""
+        raise NotImplementedError(f"{cls.__qualname__} has no default rule")
+
+    @classmethod
+    def parse(cls, text: str, base: LawGains) -> LawGains:
+        """Gains from ``"c1=4,k1=6,eta=10"`` (a value may be ``a:b:c`` per joint) over ``base``.
+
+        Raises:
+            GainsError: Unknown name, a name given twice, or a value that is not a number.
+        """
+        names = {f.name for f in fields(cls)}
+        changes = {}
+        for item in filter(None, (p.strip() for p in text.split(","))):
+            key, sep, value = item.partition("=")
+            key = key.strip()
+            if not sep or key not in names:
+                raise GainsError(f"cannot read gain {item!r}: use name=value with name one of "
+                                 f"{', '.join(sorted(names))}")
+            if key in changes:
+                raise GainsError(f"gain {key} given twice in {text!r}")
+            try:
+                parts = [float(x) for x in value.split(":")]
+            except ValueError:
+                raise GainsError(f"gain {key} = {value!r} is not a number") from None
+            changes[key] = parts[0] if len(parts) == 1 else tuple(parts)
+        return base.replace(**changes)
+
+
+@dataclass(frozen=True)
+class Gains(LawGains):
+    """The gains of the paper's three controllers and the observer; shared across them.
+
+    Every field is a positive float or a tuple of positive floats, one per joint.
+    Construction validates them and raises :class:`~absmc.errors.GainsError` naming the
+    failed condition.
+
+    Attributes:
+        c1: Backstepping gain c1 in [1/s] (paper eq. 12).
+        k1: Sliding-surface gain k1 in [1/s]: s = k1 z1 + z2 (paper §3.2).
+        gamma: Reaching gain γ in [1/s] (paper eq. 15).
+        delta: Switching factor δ; the switching term is δ γ sat(s/ρ) in [rad/s²].
+        eta: Adaptation gain η of dD̂/dt = η M⁻ᵀ s (paper §3.3).
+        rho: Boundary-layer width ρ in [rad/s] (paper eq. 16).
+        eps: Observer gain ε of the NDO in [kg·m²/s] (paper eq. 5, 7); one number.
+    """
+
+    DOCS: ClassVar[dict[str, str]] = _GAIN_DOCS
+
+    c1: float | tuple[float, ...] = 4.0
+    k1: float | tuple[float, ...] = 6.0
+    gamma: float | tuple[float, ...] = 8.0
+    delta: float | tuple[float, ...] = 1.0
+    eta: float | tuple[float, ...] = 20.0
+    rho: float | tuple[float, ...] = 0.8
+    eps: float = 80.0
+
+    def check(self) -> None:
+        """ε is one number, and Q ≻ 0 per joint (module docstring)."""
+        if isinstance(self.eps, tuple):
+            raise GainsError("gain eps must be one number: the NDO's convergence proof needs "
+                             "L = ε X M⁻¹ with a scalar ε (docs/design.md §3)")
+        lam = np.asarray(self.c1) + np.asarray(self.k1)
+        qdet = np.asarray(self.gamma) * lam
+        if np.any(qdet <= 0.25):
+            i = int(np.flatnonzero(np.atleast_1d(qdet <= 0.25))[0])
+            raise GainsError(
+                "gains break Q ≻ 0 (docs/design.md §2): need γ (c1 + k1) > 1/4, got "
+                f"{float(np.atleast_1d(qdet)[i]):.4g} (joint index {i})"
+            )
+
     @property
     def lam(self) -> float | tuple[float, ...]:
         """The sliding-surface slope λ = c1 + k1 [1/s] (s = ż1 + λ z1)."""
         lam = np.asarray(self.c1) + np.asarray(self.k1)
         return float(lam) if lam.ndim == 0 else tuple(lam.tolist())
-
-    def to_dict(self) -> dict:
-        """Plain dict for JSON output."""
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
     def for_robot(cls, robot, q=None, **overrides) -> Gains:
@@ -152,30 +210,6 @@ class Gains:
                       rho=base.rho, eps=eps)
         values.update(overrides)
         return cls(**values)
-
-    @classmethod
-    def parse(cls, text: str, base: Gains) -> Gains:
-        """Gains from ``"c1=4,k1=6,eta=10"`` (a value may be ``a:b:c`` per joint) over ``base``.
-
-        Raises:
-            GainsError: Unknown name, a name given twice, or a value that is not a number.
-        """
-        names = {f.name for f in fields(cls)}
-        changes = {}
-        for item in filter(None, (p.strip() for p in text.split(","))):
-            key, sep, value = item.partition("=")
-            key = key.strip()
-            if not sep or key not in names:
-                raise GainsError(f"cannot read gain {item!r}: use name=value with name one of "
-                                 f"{', '.join(sorted(names))}")
-            if key in changes:
-                raise GainsError(f"gain {key} given twice in {text!r}")
-            try:
-                parts = [float(x) for x in value.split(":")]
-            except ValueError:
-                raise GainsError(f"gain {key} = {value!r} is not a number") from None
-            changes[key] = parts[0] if len(parts) == 1 else tuple(parts)
-        return base.replace(**changes)
 
     @classmethod
     def paper(cls) -> Gains:

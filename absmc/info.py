@@ -63,14 +63,21 @@ def robot_info(robot: Robot) -> str:
                  + (f" ({path.reason})" if path.reason else ""))
     lines.append("default gains (Gains.for_robot, docs/design.md §7 rule): "
                  + ", ".join(f"{k}={_gain(v)}" for k, v in gains.to_dict().items()))
-    lines.append("controllers (--controller): " + ", ".join(
-        f"{name} ({cls.label})" if cls.label else name for name, cls in CONTROLLERS.items()))
+    lines.append("controllers (--controller), each with its default gains:")
+    for name, cls in CONTROLLERS.items():
+        label = f" ({cls.label})" if cls.label else ""
+        if cls.gains_class is Gains:
+            lines.append(f"  {name}{label}: the gains above")
+        else:
+            own = cls.gains_class.for_robot(robot).to_dict()
+            lines.append(f"  {name}{label}: {cls.gains_class.__name__}.for_robot: "
+                         + ", ".join(f"{k}={_gain(v)}" for k, v in own.items()))
     return "\n".join(lines)
 
 
 #: What runs a control step on each path (docs/design.md §8.1).
-_PATHS = {"native": "absmc._native runs Pinocchio's passes and the compiled law in one call",
-          "bindings": "Pinocchio's Python bindings, then the compiled law",
+_PATHS = {"native": "absmc._native runs Pinocchio's passes and the compiled stages in one call",
+          "bindings": "Pinocchio's Python bindings, then the compiled stages",
           "python": "the law in Python"}
 
 

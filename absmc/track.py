@@ -31,6 +31,7 @@ import numpy as np
 
 from absmc import figures
 from absmc.controllers import CONTROLLERS, make_controller
+from absmc.controllers.registry import gains_of
 from absmc.disturbances import Disturbance, paper_disturbance
 from absmc.errors import ConfigurationError, ReferenceLimitError
 from absmc.gains import Gains
@@ -566,7 +567,7 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
     paths["summary.md"] = write_text(out / "summary.md", "\n".join(summary))
     controllers = {}
     for name, res in results.items():
-        entry = {"gains": gains.to_dict()}
+        entry = {"gains": gains_of(name, robot, gains).to_dict()}
         if name in metrics:
             entry.update(metrics[name].to_dict())
         entry["torque_limit_violations"] = res.torque_limit_violations

@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 import absmc
-from absmc.compiled import bridge, kernels
+from absmc.compiled import bridge, pieces
 from absmc.paper import PaperScenario
 from absmc.plants import PinocchioPlant
 from absmc.track import TrackScenario
@@ -99,15 +99,15 @@ def _plain_step(name, robot, gains, sample):
     return lambda: ctrl(*sample)
 
 
-def _nothing(q, v, q_d, v_d, a_d, M, C, G, state, nq, nv):
+def _nothing(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):
     return 0
 
 
 def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
     """Where the compiled ndo_absmc step's time goes, as multiples of (a), same rounds.
 
-    The extension's ``Step.run`` with the real kernel, and with a kernel that does nothing
-    (Pinocchio's passes compiled, plus the one call); the rest of (b) is Python.
+    The extension's ``Step.run`` with the real stages, and with three stages that do nothing
+    (Pinocchio's passes compiled, plus the call); the rest of (b) is Python.
     """
     import numba as nb
 
@@ -116,10 +116,12 @@ def step_parts(robot, gains, sample, reference_calls, rounds: int) -> dict:
     model = robot.native_model()
     if model is None:
         return {}
-    full = bridge.step(model, kernels.native_law(kernels.absmc_step), robot.is_vector_space,
-                       ctrl.state).run
-    noop = nb.cfunc(kernels._NATIVE_SIG)(_nothing)
-    passes = bridge.step(model, noop.address, robot.is_vector_space, ctrl.state).run
+    full = bridge.step(model, robot.is_vector_space, ctrl.state).run
+    noop = nb.cfunc(pieces.RAW_SIG)(_nothing).address
+    frame = ctrl.state.frame
+    passes = bridge._native.Step(model, robot.is_vector_space, frame.z1, frame.args,
+                                 {name: (noop, frame.args) for name in ("start", "law", "commit")},
+                                 2).run
     _, run = paired(reference_calls, lambda: full(*sample), rounds)
     _, call = paired(reference_calls, lambda: passes(*sample), rounds)
     return {"compiled_run_over_a": run, "compiled_passes_and_call_over_a": call,

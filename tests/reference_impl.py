@@ -55,7 +55,7 @@ class NDO:
 
 
 class Controller:
-    """smc, absmc or ndo_absmc (docs/design.md §2, §4) with the library's gains."""
+    """smc, absmc, ndo_absmc or pd_gravity (docs/design.md §2, §4, §12) with its gains."""
 
     def __init__(self, name, robot, gains, dt):
         self.name, self.robot, self.dt = name, robot, float(dt)
@@ -74,7 +74,9 @@ class Controller:
         dz1 = v - v_d
         t = dynamics(self.robot, q, v)
         g = self.g
-        if self.name == "smc":
+        if self.name == "pd_gravity":
+            tau = t["G"] - g["kp"] * z1 - g["kd"] * dz1
+        elif self.name == "smc":
             lam = g["c1"] + g["k1"]
             s = dz1 + lam * z1
             tau = t["M"] @ (a_d - lam * dz1 - g["delta"] * g["gamma"] * np.sign(s)) + t["nle"]
@@ -97,7 +99,7 @@ class Controller:
 
     @property
     def D_hat_or_none(self):
-        return None if self.name == "smc" else self.D_hat.copy()
+        return None if self.name in ("smc", "pd_gravity") else self.D_hat.copy()
 
 
 def _rk4_step(plant, q, v, tau, t, h, disturbance):

@@ -96,6 +96,6 @@ def test_version_matches_the_package_metadata():
 
 
 def test_controllers_registry():
-    assert set(absmc.CONTROLLERS) == {"smc", "absmc", "ndo_absmc"}
+    assert set(absmc.CONTROLLERS) == {"smc", "absmc", "ndo_absmc", "pd_gravity"}
     for name, cls in absmc.CONTROLLERS.items():
         assert issubclass(cls, absmc.Controller) and cls.name == name

@@ -92,19 +92,32 @@ def test_the_compiled_core_imports_no_layer_above_it():
                 f"{path.name}:{line} imports {target}")
 
 
-LAYOUT_NAMES = ("W_ROWS", "CS_SIZE", "O_ROWS", "OM_MATS", "OS_SIZE", "WM_MATS", "D_HAT",
-                "O_DHAT", "OS_DT", "CS_DT")
+#: Each layout's constants, by the one module that assigns them: the frame's, the safety
+#: layer's and each observer's (each law's are in its own file, ``ROWS``, ``MATS``, ``SIZE``).
+LAYOUTS = {"absmc/compiled/layout.py": ("F_ROWS", "F_MATS", "FS_SIZE", "TAU_NEW", "FS_DT"),
+           "absmc/safety/state.py": ("SV_ROWS", "SS_SIZE", "SV_LAST"),
+           "absmc/observers/ndo.py": ("O_ROWS", "OM_MATS", "OS_SIZE", "O_DHAT"),
+           "absmc/observers/momentum.py": ("MO_ROWS", "MS_SIZE", "MO_DHAT")}
 
 
-def test_the_buffer_layout_is_defined_once():
-    """Only layout.py assigns the layout's constants; only it and the kernels index by them."""
+@pytest.mark.parametrize("owner", sorted(LAYOUTS))
+def test_each_buffer_layout_is_defined_once(owner):
+    """Only its owner assigns a layout's constants; the C++ step knows none of them."""
+    names = LAYOUTS[owner]
     assign = re.compile(r"^\s*(?:[A-Z_0-9]+\s*,\s*)*({})\b[^=\n]*=(?!=)".format(
-        "|".join(LAYOUT_NAMES)), re.M)
-    owners = [p.name for p in MODULES if assign.search(p.read_text())]
-    assert owners == ["layout.py"]
+        "|".join(names)), re.M)
+    owners = [str(p.relative_to(ROOT)) for p in MODULES if assign.search(p.read_text())]
+    assert owners == [owner]
     cpp = (PACKAGE / "_native.cpp").read_text()
-    assert not [name for name in LAYOUT_NAMES if name in cpp]
-    assert "N_STATE" not in cpp  # the C++ step takes the buffers it is given
+    assert not [name for name in names if name in cpp]
+
+
+def test_every_law_declares_its_own_layout():
+    """A law's file holds its rows, matrices and scalars and its compiled form."""
+    for path in (PACKAGE / "controllers").glob("*.py"):
+        text = path.read_text()
+        if "CompiledLaw(" in text:
+            assert re.search(r"^ROWS\b|^ROWS, MATS, SIZE =", text, re.M), path.name
 
 
 #: The longest function (from its ``def`` to its end) and module in absmc/, in lines.

@@ -1,22 +1,27 @@
-"""absmc paper compiles its second kernel in a child process; the parent waits and loads it."""
+"""absmc paper compiles later stages in a child process; the parent waits and loads them."""
 
 import subprocess
 import sys
 
 SCRIPT = """
 import sys
-from absmc.compiled import kernels
+from absmc.compiled import pieces
+from absmc.controllers.adaptive_backstepping import COMPILED
 if sys.argv[1] == "fail":
     sys.executable = "/bin/false"  # the child dies at once: the parent must compile itself
-kernels.compile_in_background(kernels.absmc_step)
-child = kernels._compiling["absmc_step"]
-kernels.compile_in_background(kernels.absmc_step)  # a second call starts no second child
-assert kernels._compiling["absmc_step"] is child
-address = kernels.native_law(kernels.absmc_step)
+stages = list(COMPILED.stages.values())
+key = (stages[0].module, stages[0].raw)
+pieces.compile_in_background(stages)
+child = pieces._compiling[key]
+pieces.compile_in_background(stages)  # a second call starts no second child
+assert pieces._compiling[key] is child
+address = stages[0].address
 assert address != 0 and child.returncode == (1 if sys.argv[1] == "fail" else 0), child.returncode
-assert "absmc_step" not in kernels._compiling
-kernels.compile_in_background(kernels.absmc_step)  # compiled here: nothing to start
-assert "absmc_step" not in kernels._compiling
+assert key not in pieces._compiling
+assert all(s.address != 0 for s in stages)
+assert not pieces._compiling
+pieces.compile_in_background(stages)  # compiled here: nothing to start
+assert not pieces._compiling
 print("ok")
 """
 

@@ -153,10 +153,12 @@ def test_the_old_label_tables_still_answer_with_a_deprecation_warning():
     old = {"smc": "conventional SMC", "absmc": "adaptive backstepping SMC",
            "ndo_absmc": "NDO + adaptive backstepping SMC",
            "ndo_absmc_gmo": "momentum observer + adaptive backstepping SMC"}
-    with pytest.warns(DeprecationWarning, match="METHOD_NAMES"):
-        assert paper_module.METHOD_NAMES == old
+    with pytest.warns(DeprecationWarning, match="METHOD_NAMES"):  # every registered class's
+        assert old.items() <= paper_module.METHOD_NAMES.items()
     with pytest.warns(DeprecationWarning, match="LABELS"):  # the classes' labels
-        assert figures.LABELS == {k: old[k] for k in ("smc", "absmc", "ndo_absmc")}
+        labels = figures.LABELS
+    assert {k: old[k] for k in ("smc", "absmc", "ndo_absmc")}.items() <= labels.items()
+    assert labels["pd_gravity"] == "PD + gravity"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert paper_module.method_label(paper_module.GMO_CONTROLLER) == old["ndo_absmc_gmo"]

@@ -71,12 +71,18 @@ def test_smc_law_matches_spec():
     assert ctrl.d_hat is None and ctrl.D_hat is None
 
 
+#: Largest |z1| [rad] over the last 0.5 s of a 2 s undisturbed paper run, per controller:
+#: 4e-3 for the model-based laws; PD + gravity has no feedforward of M q̈_d + C q̇_d and lags
+#: the sinusoid by about 9e-3 rad (docs/design.md §12.1), its bound is its own.
+TRACKING_BOUND = {"pd_gravity": 1.2e-2}
+
+
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
 def test_closed_loop_tracks_without_disturbance(name):
     robot = absmc.load_robot("paper")
     ctrl = absmc.make_controller(name, robot)
     res = absmc.simulate(ctrl, absmc.paper_reference(), duration=2.0, q0=[0.1, 0.1])
-    assert np.abs(res.z1[-500:]).max() < 4e-3
+    assert np.abs(res.z1[-500:]).max() < TRACKING_BOUND.get(name, 4e-3)
     assert np.abs(res.z1[0]).max() == pytest.approx(0.1)
 
 

@@ -16,7 +16,7 @@ import reference_impl as ref
 
 import absmc
 from absmc.compiled import bridge, linalg
-from absmc.compiled.layout import O_PARENT, chain_parents, lower_triangular_ones, tree_parents
+from absmc.compiled.layout import chain_parents, lower_triangular_ones, tree_parents
 
 BAXTER_ARMS = [f"{side}_{joint}" for side in ("left", "right")
                for joint in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
@@ -116,7 +116,7 @@ def test_a_model_not_numbered_depth_first_gets_a_chain():
         model.appendBodyToJoint(joint, inertia, pin.SE3.Identity())
     np.testing.assert_array_equal(tree_parents(model), chain_parents(3))
     with pytest.raises(ValueError, match="depth-first"):
-        absmc.compiled.layout.ObserverState(3, 1e-3, 1.0, 10).use_tree([-1, -1, 0])
+        absmc.observers.ndo.NDOState(3, 1e-3, 1.0, 10).use_tree([-1, -1, 0])
 
 
 def test_m_and_c_vanish_off_the_tree_on_both_paths(robot):
@@ -184,10 +184,10 @@ def test_the_observer_takes_the_controllers_tree_and_a_standalone_one_a_chain(ro
     parents = tree_parents(robot.model)
     np.testing.assert_array_equal(ctrl.state.parents, parents)
     ctrl.reset(robot.q_home)
-    np.testing.assert_array_equal(ctrl.state.observer.ov[O_PARENT].view(np.int64), parents)
+    np.testing.assert_array_equal(ctrl.observer.state.parents, parents)
     alone = absmc.NonlinearDisturbanceObserver(100.0, 1e-3)
     alone.reset(robot.nv)
-    np.testing.assert_array_equal(alone.state.ov[O_PARENT].view(np.int64), chain_parents(robot.nv))
+    np.testing.assert_array_equal(alone.state.parents, chain_parents(robot.nv))
 
 
 def _run(robot, duration):

@@ -117,7 +117,7 @@ def test_constant_disturbance_error_decays_like_exp_minus_K_O_t_on_the_ur5(K_O, 
     robot, ref, d0 = _ur5_case(robot_copy)
     obs = MomentumObserver(K_O, H)
     ctrl = absmc.NDOABSMC(robot, absmc.Gains.for_robot(robot), dt=H, observer=obs)
-    assert ctrl.observer is obs and ctrl.path.name == "python"  # no compiled update
+    assert ctrl.observer is obs and ctrl.path.name == "native"  # its compiled stages
     res = absmc.simulate(ctrl, ref, duration=3.0, disturbance=absmc.ConstantDisturbance(d0),
                          substeps=2)
     D = res.d - res.d_hat

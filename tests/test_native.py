@@ -164,25 +164,31 @@ def test_a_torque_of_another_layout_is_copied_for_the_compiled_plant(robot_copy)
 
 
 def test_step_refuses_state_buffers_of_the_wrong_size(robot_copy):
-    from absmc.compiled import kernels
-    from absmc.compiled.layout import ControllerState
-
     robot = robot_copy("ur5")
-    gains = absmc.Gains.for_robot(robot).for_joints(6)
-    address = kernels.native_law(kernels.absmc_step)
-    state = ControllerState(gains, 1e-3, 6, 6, True)
-    state.w = state.w[:-1]
-    with pytest.raises(ValueError, match=r"w holds \d+ float64 values, the layout needs"):
-        bridge.step(robot.native_model(), address, True, state)
+    model = robot.native_model()
+    state = absmc.NDOABSMC(robot).state
+    state.frame.w = state.frame.w[:-1]
+    with pytest.raises(ValueError, match=r"frame.w holds \d+ float64 values, the layout needs"):
+        bridge.step(model, True, state)
     with pytest.raises(ValueError, match="nv = 2"):
-        bridge.step(robot.native_model(), address, True, ControllerState(
-            absmc.Gains.paper().for_joints(2), 1e-3, 2, 2, True))
-    good = ControllerState(gains, 1e-3, 6, 6, True)
+        bridge.step(model, True, absmc.NDOABSMC(absmc.load_robot("paper")).state)
+    good = absmc.NDOABSMC(robot).state
+    stages = {name: (piece.address, own.args) for name, (piece, own) in good.stages().items()}
+    frame = good.frame.args
+
+    def make(z1=good.frame.z1, frame=frame, stages=stages):
+        return bridge._native.Step(model, True, z1, frame, stages, 2)
+    make()
     with pytest.raises(ValueError, match="z1 must hold 6 values"):
-        bridge._native.Step(robot.native_model(), address, True, np.zeros(5), good.args)
+        make(z1=np.zeros(5))
     with pytest.raises(ValueError, match="float64"):
-        bridge._native.Step(robot.native_model(), address, True, good.z1,
-                            (*good.args[:-1], np.zeros(8, np.float32)))
+        make(frame=(*frame[:-1], np.zeros(8, np.float32)))
+    with pytest.raises(ValueError, match="no stage 'lawn'"):
+        make(stages={**stages, "lawn": stages["law"]})
+    with pytest.raises(ValueError, match="stage 'law' is required"):
+        make(stages={k: v for k, v in stages.items() if k != "law"})
+    with pytest.raises(ValueError, match="address 0"):
+        make(stages={**stages, "guard": (0, stages["law"][1])})
 
 
 def test_plant_refuses_buffers_of_the_wrong_size(robot_copy):

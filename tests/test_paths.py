@@ -86,13 +86,13 @@ class OwnUpdateNDO(absmc.NonlinearDisturbanceObserver):
 def test_the_observer_declares_whether_it_runs_compiled(ur5):
     gains = absmc.Gains.for_robot(ur5)
     assert SameNDO.runs_compiled and not OwnUpdateNDO.runs_compiled
-    assert not absmc.MomentumObserver.runs_compiled
+    assert absmc.MomentumObserver.runs_compiled
     same = absmc.NDOABSMC(ur5, gains, observer=SameNDO(gains.eps, 1e-3))
     own = absmc.NDOABSMC(ur5, gains, observer=OwnUpdateNDO(gains.eps, 1e-3))
     gmo = absmc.NDOABSMC(ur5, gains, observer=absmc.MomentumObserver(20.0, 1e-3))
     assert same.path.name == "native"
     assert own.path == ("python", "the observer OwnUpdateNDO has no compiled update")
-    assert gmo.path.name == "python" and "MomentumObserver" in gmo.path.reason
+    assert gmo.path.name == "native"  # any compiled observer with any compiled law
     plain = absmc.NDOABSMC(ur5, gains)
     sample = _sample(ur5, 1)
     for c in (plain, same, own):

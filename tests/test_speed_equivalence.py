@@ -28,7 +28,7 @@ def _assert_same(lib: absmc.SimulationResult, plain: dict, ctrl=None, tol: float
 def _both(name, robot, gains, reference, **kw):
     ctrl = absmc.make_controller(name, robot, gains)
     lib = absmc.simulate(ctrl, reference, **kw)
-    plain = ref.simulate(name, robot, gains, reference, **kw)
+    plain = ref.simulate(name, robot, ctrl.gains, reference, **kw)  # its own, where it has them
     return lib, plain, ctrl
 
 

@@ -152,5 +152,5 @@ def test_info_lists_joints_limits_and_default_gains(capsys):
 def test_info_says_when_the_step_runs_on_the_bindings(capsys, monkeypatch):
     monkeypatch.setenv("ABSMC_NATIVE", "0")
     assert main(["info", "ur5"]) == 0
-    assert ("control step: bindings: Pinocchio's Python bindings, then the compiled law "
+    assert ("control step: bindings: Pinocchio's Python bindings, then the compiled stages "
             "(ABSMC_NATIVE=0)") in capsys.readouterr().out

@@ -15,10 +15,13 @@ from absmc.errors import ConfigurationError
 
 
 def _cmd_paper(args) -> int:
-    from absmc.compiled import bridge, kernels
+    from absmc.compiled import bridge, pieces
 
-    if bridge.enabled():  # smc's kernel is compiled here, absmc's alongside (cold cache)
-        kernels.compile_in_background(kernels.absmc_step)
+    if bridge.enabled():  # smc's stages are compiled here, absmc's and the NDO's alongside
+        from absmc.controllers.adaptive_backstepping import COMPILED
+        from absmc.observers.ndo import STAGES
+
+        pieces.compile_in_background([*COMPILED.stages.values(), *STAGES.values()])
     from absmc import figures
 
     figures.import_in_background()  # while the runs go on (and wait for that compile)

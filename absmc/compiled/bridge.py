@@ -1,12 +1,12 @@
-"""The bridge to ``absmc._native``: Pinocchio's passes and the law in one call (design.md §8.3).
+"""The bridge to ``absmc._native``: Pinocchio's passes and the stages in one call (§8.3).
 
 ``absmc._native`` is a small C++ extension, built at install from Pinocchio's headers when a
 C++ compiler is there (``setup.py``). With it, one control period is one Python call: the
 extension runs CRBA, the Coriolis matrix and gravity on its own copy of the model, then the
-law's numba kernel through its C address. Without it, or with ``ABSMC_NATIVE=0`` in the
-environment, the controllers call Pinocchio's Python bindings and the kernel one after the
-other; both paths compute the same numbers (the tests compare them, and both with the plain
-NumPy implementation, to 1e-12).
+step's compiled stages (law, observer, safety layer) through their C addresses. Without it,
+or with ``ABSMC_NATIVE=0`` in the environment, the controllers call Pinocchio's Python
+bindings and the same stages one after the other; both paths compute the same numbers (the
+tests compare them, and both with the plain NumPy implementation, to 1e-12).
 
 The extension's model is rebuilt from the numbers of the Python one (:func:`flatten`), so
 nothing of Pinocchio's binary interface is shared with the installed ``pin``. Before it is
@@ -165,29 +165,32 @@ def native_model(model: pin.Model, name: str = "robot"):
     return native
 
 
-def step(native, address: int, vector_space: bool, state):
-    """The ``absmc._native.Step`` of one compiled period: ``.run(q, v, q_d, v_d, a_d) -> status``.
+def step(native, vector_space: bool, state):
+    """The ``absmc._native.Step`` of one composed period: ``.run(q, v, q_d, v_d, a_d) -> status``.
 
     Args:
         native: The extension's model (:func:`native_model`).
-        address: C address of the law's kernel (``kernels.native_law``).
-        vector_space: Whether z1 = q − q_d (else the extension writes q ⊖ q_d into
-            ``state.z1`` first).
-        state: The step's :class:`~absmc.compiled.layout.ControllerState`; the extension
-            receives its buffers (``state.args``) and passes them to the kernel in order.
+        vector_space: Whether z1 = q − q_d (else the extension writes q ⊖ q_d into the
+            frame's z1 first).
+        state: The step's :class:`~absmc.compiled.compose.ComposedState`; the extension
+            receives the frame's buffers and, by stage name, each stage's C address and its
+            owner's buffers (:meth:`~absmc.compiled.compose.ComposedState.stages`).
 
-    ``run`` returns the kernel's status, or −1, computing nothing, when an input is not a
+    ``run`` returns the period's status, or −1, computing nothing, when an input is not a
     C-contiguous float64 vector of the model's size.
 
     Raises:
-        ValueError: A buffer does not have the size the layout gives it (the kernel would
+        ValueError: A buffer does not have the size its layout gives it (a stage would
             write past it), or the state is for another number of joints.
     """
-    if state.nv != native.nv:
-        raise ValueError(f"absmc.compiled.bridge.step: the state is for nv = {state.nv}, the "
-                         f"model has nv = {native.nv}")
+    if state.frame.nv != native.nv:
+        raise ValueError(f"absmc.compiled.bridge.step: the state is for nv = {state.frame.nv}, "
+                         f"the model has nv = {native.nv}")
     state.check_sizes()
-    return _native.Step(native, address, vector_space, state.z1, state.args)
+    from absmc.compiled.compose import NONFINITE
+
+    stages = {name: (piece.address, own.args) for name, (piece, own) in state.stages().items()}
+    return _native.Step(native, vector_space, state.frame.z1, state.frame.args, stages, NONFINITE)
 
 
 def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):

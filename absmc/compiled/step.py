@@ -3,14 +3,15 @@
 Three paths compute the same numbers (docs/design.md §8.1):
 
 - ``"native"``: one call into ``absmc._native`` per period, which runs Pinocchio's CRBA,
-  Coriolis matrix and gravity in C++ and then the law's numba kernel at its C address;
-- ``"bindings"``: Pinocchio's Python bindings for the three passes, then the same kernel;
-- ``"python"``: the controller's :meth:`~absmc.Controller.law` in Python, called with every
-  dynamics term; the path of a controller whose law or observer has no kernel.
+  Coriolis matrix and gravity in C++ and then the step's compiled stages (the law's, the
+  observer's, the safety layer's, :mod:`absmc.compiled.pieces`) at their C addresses;
+- ``"bindings"``: Pinocchio's Python bindings for the three passes, then the same stages;
+- ``"python"``: the controller's own :meth:`~absmc.Controller.law` in Python, called with
+  every dynamics term; or a compiled law around an observer that runs in Python.
 
 :func:`choose_path` is the one place that decides; the controllers only say whether their
-law and observer have kernels. :func:`compiled_run` builds the step of the two compiled
-paths.
+law and observer are compiled. :func:`compiled_run` builds the step of a composed
+controller.
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ import numpy as np
 import pinocchio as pin
 
 from absmc.compiled import bridge
-from absmc.compiled.layout import D_NEW, O_DNEW, TAU_NEW
+from absmc.compiled.compose import BAD_APPLIED, NONFINITE, OK, ComposedState, run_stages
+from absmc.compiled.layout import D_OBS, TAU_NEW
 from absmc.errors import NonFiniteError, NonFiniteTorqueError
 
 if TYPE_CHECKING:  # type-only: the compiled core imports nothing above it at run time
-    from absmc.compiled.layout import ControllerState
     from absmc.robot import Robot
 
 NATIVE, BINDINGS, PYTHON = "native", "bindings", "python"
@@ -82,11 +83,14 @@ def _warn_once(message: str) -> None:
         warnings.warn(message, SlowPathWarning, stacklevel=4)
 
 
-def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
-                 checked: Callable, hold: Callable | None = None) -> Callable:
-    """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) on a compiled path.
+def compiled_run(path: StepPath, robot: Robot, state: ComposedState, checked: Callable,
+                 hold: Callable | None = None, python_observer=None) -> Callable:
+    """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) of a composed step.
 
-    On the native path ``run.native_step`` is the ``absmc._native.Step`` it calls.
+    The stages of ``state`` (:meth:`ComposedState.stages`): on the native path in one call
+    into absmc._native's Step (``run.native_step``), else after Pinocchio's bindings from
+    Python (:func:`~absmc.compiled.compose.run_stages`), with ``python_observer`` (an
+    ``(estimate, undo)`` pair) as the estimate stage of an observer that runs in Python.
 
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
@@ -94,55 +98,49 @@ def compiled_run(path: StepPath, robot: Robot, kernel, state: ControllerState,
     A result that is not finite raises :class:`~absmc.errors.NonFiniteTorqueError`, the
     state untouched. With a safety layer, ``hold(q, v)`` answers a measurement that is not
     finite, or makes the law overflow, instead (docs/design.md §8.5).
-
-    Args:
-        path: :func:`choose_path`'s answer, ``native`` or ``bindings``.
-        robot: The controller's model.
-        kernel: The law's step kernel (``kernels.absmc_step`` or ``kernels.smc_step``).
-        state: The controller's compiled state.
-        checked: The controller's input check: the five inputs in, float arrays out.
-        hold: The safety layer's answer to a bad measurement, or ``None``.
     """
-    from absmc.compiled import kernels
-
-    if path.name == NATIVE:
-        native = bridge.step(robot.native_model(), kernels.native_law(kernel),
-                             robot.is_vector_space, state)
+    if path.name == NATIVE and python_observer is None:
+        state.check_sizes()
+        native = bridge.step(robot.native_model(), robot.is_vector_space, state)
         step = native.run
-        tau, ok, give_applied = state.tau, kernels.OK, state.give_applied
-
-        def run(q, v, q_d, v_d, a_d, tau_applied=None):
-            if tau_applied is not None:
-                give_applied(tau_applied)
-            status = step(q, v, q_d, v_d, a_d)
-            if status != ok:
-                inputs = refused(status, robot, state, kernels, checked, hold, q, v, q_d, v_d,
-                                 a_d)
-                if inputs is None:  # held
-                    return tau.copy()
-                return run(*[np.ascontiguousarray(x) for x in inputs], tau_applied)
-            return tau.copy()
-        run.native_step = native  # for a compiled closed loop (absmc/plants/mujoco_loop.py)
-        return run
-    return _bindings_run(robot, kernels, kernels.entry_point(kernel), state, checked, hold)
-
-
-def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
-                  checked: Callable, hold: Callable | None) -> Callable:
-    """Pinocchio's bindings on this step's own data, then the kernel."""
-    m = robot.model
-    data = m.createData()  # the step's own: controllers sharing a robot may run in threads
-    M, C, G = data.M, data.C, data.g
-    w, wm, cs, ov, om, os, sv, ss = state.args
-    crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
-    tau, z1, ok, give_applied = state.tau, state.z1, kernels.OK, state.give_applied
-    vector_space, difference = robot.is_vector_space, pin.difference
+    else:
+        step = _bindings_step(robot, state, python_observer)
+        native = None
+    tau, frame = state.tau, state.frame
 
     def run(q, v, q_d, v_d, a_d, tau_applied=None):
         if tau_applied is not None:
-            give_applied(tau_applied)
+            frame.give_applied(tau_applied)
+        status = step(q, v, q_d, v_d, a_d)
+        if status != OK:
+            inputs = refused(status, robot, state, checked, hold, q, v, q_d, v_d, a_d)
+            if inputs is None:  # held
+                return tau.copy()
+            return run(*[np.ascontiguousarray(x) for x in inputs], tau_applied)
+        return tau.copy()
+    if native is not None:
+        run.native_step = native  # for a compiled closed loop (absmc/plants/mujoco_loop.py)
+    return run
+
+
+def _bindings_step(robot: Robot, state: ComposedState, python_observer) -> Callable:
+    """``step(q, v, q_d, v_d, a_d) -> status``: Pinocchio's bindings, then the stages."""
+    m = robot.model
+    data = m.createData()  # the step's own: controllers sharing a robot may run in threads
+    M, C, G = data.M, data.C, data.g
+    stages = {name: (piece.entry, own.args) for name, (piece, own) in state.stages().items()}
+    undo = None
+    if python_observer is not None:
+        estimate, undo = python_observer
+        stages["estimate"] = (estimate, ())
+    stages_run = run_stages(stages, state.frame.args, undo)
+    z1 = state.frame.z1
+    crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
+    vector_space, difference = robot.is_vector_space, pin.difference
+
+    def step(q, v, q_d, v_d, a_d):
         try:
-            # the kernel's entry point would read an (n, 1) array as a vector
+            # the kernels' entry points would read an (n, 1) array as a vector
             if not q.ndim == v.ndim == q_d.ndim == v_d.ndim == a_d.ndim == 1:
                 raise TypeError
             if not vector_space:
@@ -150,34 +148,28 @@ def _bindings_run(robot: Robot, kernels, kernel, state: ControllerState,
             crba(m, data, q)
             coriolis(m, data, q, v)
             gravity(m, data, q)
-            status = kernel(q, v, q_d, v_d, a_d, M, C, G, w, wm, cs, ov, om, os, sv, ss)
+            return stages_run(q, v, q_d, v_d, a_d, M, C, G)
         except (AttributeError, TypeError, ValueError):  # not float64 vectors (or not
-            status = -1  # arrays), or sizes Pinocchio refuses
-        if status != ok:
-            inputs = refused(status, robot, state, kernels, checked, hold, q, v, q_d, v_d, a_d)
-            if inputs is None:  # held
-                return tau.copy()
-            return run(*inputs, tau_applied)  # converted: once more
-        return tau.copy()
-    return run
+            return -1  # arrays), or sizes Pinocchio refuses
+    return step
 
 
-def refused(status: int, robot: Robot, state: ControllerState, kernels, checked: Callable,
+def refused(status: int, robot: Robot, state: ComposedState, checked: Callable,
             hold: Callable | None, q, v, q_d, v_d, a_d):
-    """What to do with a step the kernel did not run to its end.
+    """What to do with a step that did not run to its end.
 
     Returns the inputs converted by ``checked`` (the caller runs the step again), or
     ``None`` when the safety layer held its torque (it is in ``state.tau``); raises the
     error of a result or an applied torque that is not finite, or of inputs ``checked``
     refuses. The call's applied torque is forgotten (the caller gives it again).
     """
-    state.forget_applied()
-    if status == kernels.NONFINITE:
+    state.frame.forget_applied()
+    if status == NONFINITE:
         if hold is not None:
             hold(q, v)
             return None
         raise_nonfinite(robot, state)
-    if status == kernels.BAD_APPLIED:
+    if status == BAD_APPLIED:
         raise NonFiniteError("tau_applied is not finite: give the torque the actuators "
                              "applied over the last period, or None")
     try:
@@ -189,9 +181,14 @@ def refused(status: int, robot: Robot, state: ControllerState, kernels, checked:
         return None
 
 
-def raise_nonfinite(robot: Robot, state: ControllerState):
-    """Raise the NonFiniteTorqueError of a step that did not commit, naming its joint."""
-    for candidate in (state.w[TAU_NEW], state.w[D_NEW], state.observer.ov[O_DNEW]):
+def raise_nonfinite(robot: Robot, state: ComposedState):
+    """Raise the NonFiniteTorqueError of a step that did not commit, naming its joint.
+
+    The joint of the first entry that is not finite in the law's τ, else in the observer's
+    estimate, else in the law's rows (its new state).
+    """
+    frame = state.frame.w
+    for candidate in (frame[TAU_NEW], frame[D_OBS], *state.law_state.w):
         bad = np.flatnonzero(~np.isfinite(candidate))
         if bad.size:
             raise NonFiniteTorqueError(robot.dof_joint_names[int(bad[0])], robot.name)

@@ -7,9 +7,12 @@ from absmc.controllers.smc import SMC
 
 # isort: split
 from absmc.controllers.adaptive_backstepping import ABSMC, NDOABSMC, AdaptiveBacksteppingSMC
+
+# isort: split
 from absmc.controllers.base import CompiledController, Controller
+from absmc.controllers.pd_gravity import PDGravity, PDGravityGains
 from absmc.controllers.registry import CONTROLLERS, controller_label, make_controller, register
 
 __all__ = ["ABSMC", "CONTROLLERS", "NDOABSMC", "SMC", "AdaptiveBacksteppingSMC",
-           "CompiledController", "Controller", "controller_label", "make_controller",
-           "register"]
+           "CompiledController", "Controller", "PDGravity", "PDGravityGains", "controller_label",
+           "make_controller", "register"]

@@ -8,24 +8,16 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from absmc.compiled.compose import CompiledLaw, ComposedState
 from absmc.compiled.layout import (
-    FAULT_MEASUREMENT,
-    SS_COUNT,
-    SS_FAULT,
-    SS_FAULT_JOINT,
-    SS_FAULT_SAMPLE,
-    SS_HELD,
-    SS_HOLD_MAX,
-    SV_GRAV,
-    SV_LAST,
-    SV_N_HOLD,
-    SV_N_POS,
-    SV_N_RATE,
-    SV_N_SAT,
-    ControllerState,
+    D_OBS,
+    FS_HAS_PREV,
+    TAU_NEW,
+    TAU_PREV,
+    FrameState,
     tree_parents,
 )
-from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run
+from absmc.compiled.step import PYTHON, StepPath, choose_path, compiled_run, raise_nonfinite
 from absmc.errors import (
     ConcurrentCallError,
     ConfigurationError,
@@ -34,17 +26,12 @@ from absmc.errors import (
     NonFiniteTorqueError,
     ShapeError,
 )
-from absmc.gains import Gains
+from absmc.gains import Gains, LawGains
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms, Robot
 from absmc.safety import FAULT_CAUSES, INTERVENTIONS, Safety, SafetyFault
-
-
-def kernels():
-    """The compiled kernels (numba is imported on first use only)."""
-    from absmc.compiled import kernels as module
-
-    return module
+from absmc.safety import kernels as safety_kernels
+from absmc.safety.state import SV_GRAV, SafetyState
 
 
 def checked_torque(value, nv: int, owner: object, source: str) -> np.ndarray:
@@ -118,8 +105,8 @@ class Controller(ABC):
 
     Args:
         robot: The controller's model of the arm.
-        gains: Shared gains (docs/design.md §2); :meth:`Gains.for_robot` (the rule of
-            docs/design.md §7) by default.
+        gains: Its gains, of :attr:`gains_class` (:class:`Gains` shared by the paper's
+            three, docs/design.md §2); the class's ``for_robot`` rule by default.
         dt: Control period h in [s].
         safety: The safety layer, or ``None``; only a class with :attr:`supports_safety`
             takes one.
@@ -138,6 +125,9 @@ class Controller(ABC):
     observer: DisturbanceObserver | None = None
     #: The safety layer between the law and the actuators (docs/design.md §8.5), or ``None``.
     safety: Safety | None = None
+    #: The class of its gains (:class:`absmc.Gains` for the paper's three; a law with
+    #: gains of its own declares them in its file): made by its ``for_robot`` by default.
+    gains_class: type[LawGains] = Gains
     #: Whether the class runs a safety layer (``safety=``): :class:`CompiledController`'s
     #: do, on every path; a plain :class:`Controller` does not.
     supports_safety: bool = False
@@ -151,9 +141,13 @@ class Controller(ABC):
                 f"{type(self).__qualname__} runs no safety layer: derive it from "
                 "absmc.controllers.CompiledController (its python path applies one too) or "
                 "run it with safety=None")
+        if gains is not None and not isinstance(gains, self.gains_class):
+            raise ConfigurationError(f"{type(self).__qualname__} takes "
+                                     f"{self.gains_class.__qualname__}, got "
+                                     f"{type(gains).__qualname__}")
         self.safety = safety
         self.robot = robot
-        self.gains = gains if gains is not None else Gains.for_robot(robot)
+        self.gains = gains if gains is not None else self.gains_class.for_robot(robot)
         self.dt = float(dt)
         self._g = self.gains.for_joints(robot.nv)
         self._ready = False
@@ -338,73 +332,94 @@ class Controller(ABC):
 
 
 class CompiledController(Controller):
-    """A controller whose whole period can run as one compiled kernel (docs/design.md §8).
+    """A controller whose whole period runs compiled: a law, an observer, a safety layer.
 
-    A subclass names, in :attr:`compiled_law`, the step kernel of
-    :mod:`absmc.compiled.kernels` that computes exactly its :meth:`law`. Then three
-    Pinocchio passes give M, C and G and one kernel checks the inputs, forms z1 and ż1 and
-    runs the law, the NDO and the adaptive law on the buffers of :attr:`state`; nothing is
+    A subclass declares its law's compiled form in :attr:`compiled_law` (a
+    :class:`~absmc.compiled.compose.CompiledLaw`, written in the law's file: its stages and
+    its layout, docs/design.md §10.1). A period is then the stages of the frame, the law,
+    the observer (when it has compiled stages, :attr:`DisturbanceObserver.stages`) and the
+    safety layer, run in one compiled call on the buffers of :attr:`state`; nothing is
     allocated but the returned copy of τ. :attr:`path` says which code runs
     (:func:`absmc.compiled.step.choose_path` decides, once, at construction).
 
     A subclass that overrides :meth:`law` runs its own law on the ``"python"`` path (about
     15 times slower; said once in a :class:`~absmc.compiled.step.SlowPathWarning` unless
-    the subclass declares ``compiled_law = None`` itself). So does a controller whose
-    observer has no compiled update (:attr:`DisturbanceObserver.runs_compiled`).
+    the subclass declares ``compiled_law = None`` itself); its ``super().law(…)`` still
+    runs the compiled law. An observer without compiled stages is called from Python, the
+    law's stages around it (also the ``"python"`` path).
 
     Args:
         robot: The controller's model of the arm.
         gains: Shared gains.
         dt: Control period h in [s].
-        sat: sat(s/ρ) switching (``True``) or sgn(s).
         observer: The disturbance observer, or ``None``.
         safety: The safety layer between the law and the actuators, or ``None``.
     """
 
-    #: Name of the kernel in :mod:`absmc.compiled.kernels` that computes :meth:`law`
-    #: exactly, or ``None`` (then :meth:`law` runs in Python).
-    compiled_law: str | None = None
+    #: The law's compiled form (:class:`~absmc.compiled.compose.CompiledLaw`), or ``None``
+    #: (then :meth:`law` runs in Python).
+    compiled_law: CompiledLaw | None = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "law" in cls.__dict__ and "compiled_law" not in cls.__dict__:
-            cls.compiled_law = None  # no kernel computes this class's own law
+            cls.compiled_law = None  # no compiled stage computes this class's own law
             cls._overrides_law = True
 
     _overrides_law = False
     supports_safety = True
 
-    #: Whether the law adapts an estimate from s (D̂): the safety layer then keeps the part
-    #: of s it caused out of the adaptation (docs/design.md §8.5).
+    #: Whether the law adapts an estimate from s (D̂): its hedge then keeps the part of s
+    #: the safety layer caused out of the adaptation (docs/design.md §8.5).
     adapts: bool = False
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 sat: bool = False, observer: DisturbanceObserver | None = None,
-                 safety: Safety | None = None):
+                 observer: DisturbanceObserver | None = None, safety: Safety | None = None):
         super().__init__(robot, gains, dt, safety=safety)
         self.observer = observer
         if observer is not None:
             observer.reset(robot.nv)
-        #: The compiled state (docs/design.md §8.2): named views of the step's buffers.
-        self.state = ControllerState(self._g, self.dt, robot.nq, robot.nv,
-                                     robot.is_vector_space, sat=sat, adapt=self.adapts,
-                                     parents=tree_parents(robot.model))
+        law = self._declared_law()
+        law_state = law.state(self._g, robot.nv)
+        self._configure(law_state)
+        frame = FrameState(self.dt, robot.nq, robot.nv, robot.is_vector_space,
+                           parents=tree_parents(robot.model))
+        #: The compiled state (docs/design.md §8.2): the frame and each part's buffers.
+        self.state = ComposedState(frame, law, law_state, SafetyState(robot.nv),
+                                   safety_kernels.STAGES, hedge=self.adapts)
         if safety is not None:
             self.state.safety.configure(**safety.limits(robot, self.dt),
                                         hold_max=safety.hold_periods)
         self._path = self._choose_path()
         self._run = None
 
+    def _configure(self, law_state) -> None:
+        """Set the law's scalars (its configuration) in ``law_state.s``; none by default."""
+
+    @classmethod
+    def _declared_law(cls) -> CompiledLaw:
+        """The nearest class's :attr:`compiled_law` (a subclass's own law may call it)."""
+        for klass in cls.__mro__:
+            law = klass.__dict__.get("compiled_law")
+            if law is not None:
+                return law
+        raise ConfigurationError(f"{cls.__qualname__} declares no compiled_law: derive a law "
+                                 "of your own from absmc.Controller")
+
     def _choose_path(self) -> StepPath:
         cls = type(self)
         if cls.compiled_law is None:
             return choose_path(self.robot, f"{cls.__qualname__} overrides law()",
                                fixable=cls._overrides_law)
-        observer = self.observer
-        if observer is not None and not observer.runs_compiled:
-            return choose_path(self.robot, f"the observer {type(observer).__qualname__} "
+        if not self._observer_compiled:
+            return choose_path(self.robot, f"the observer {type(self.observer).__qualname__} "
                                            "has no compiled update")
         return choose_path(self.robot)
+
+    @property
+    def _observer_compiled(self) -> bool:
+        observer = self.observer
+        return observer is None or (observer.runs_compiled and observer.stages is not None)
 
     @property
     def path(self) -> StepPath:
@@ -413,21 +428,25 @@ class CompiledController(Controller):
 
     def _reset_state(self) -> None:
         """Zero the compiled state and the observer's; build this run's step."""
-        observer = self.observer
+        observer, state = self.observer, self.state
+        state.frame.reset()
+        state.law.reset(state.law_state)
+        self._configure(state.law_state)
+        state.safety.reset()
         if observer is not None:
             observer.reset(self.robot.nv)
-        state = self.state
-        state.reset()
-        compiled = self._path.name != PYTHON
-        state.attach(observer.state if compiled and observer is not None else None)
-        self.s = state.s
+            observer.use_tree(state.frame.parents)
+        compiled = self._observer_compiled and observer is not None
+        state.attach(observer.state if compiled else None, observer.stages if compiled else None)
+        state.frame.observe(observer is not None)  # one in Python writes d̂ into the frame too
+        self.s = state.s if state.s is not None else self.s
+        robot = self.robot
+        self._sample = (np.zeros(robot.nq), np.zeros(robot.nq), np.zeros(robot.nv))
         self._run = None
-        if compiled:
-            from absmc.compiled import kernels
-
-            self._run = compiled_run(self._path, self.robot, getattr(kernels, self.compiled_law),
-                                     state, self._checked,
-                                     None if self.safety is None else self._hold)
+        if type(self).compiled_law is not None:
+            self._run = compiled_run(self._path, self.robot, state, self._checked,
+                                     None if self.safety is None else self._hold,
+                                     None if self._observer_compiled else self._python_observer())
             self._tau_prev = self.tau = state.tau
 
     def reset(self, q0, v0=None, tau0=None) -> None:
@@ -450,7 +469,7 @@ class CompiledController(Controller):
         self._in_call = True  # no call between test and set: atomic under the GIL
         try:
             run = self._run
-            if run is None:  # before reset, or the python path
+            if run is None:  # before reset, or a law of its own
                 return self._call(q, v, q_d, v_d, a_d, tau_applied)
             return run(q, v, q_d, v_d, a_d, tau_applied)
         finally:
@@ -458,38 +477,99 @@ class CompiledController(Controller):
 
     step = __call__
 
+    def _python_observer(self):
+        """The ``estimate`` stage of an observer without compiled stages, and its undo."""
+        frame, observer, robot = self.state.frame.w, self.observer, self.robot
+        saved = {}
+
+        def estimate(q, v, q_d, v_d, a_d, M, C, G, fw, fm, fs, *own):
+            saved.clear()
+            saved.update(copy.deepcopy(vars(observer)))
+            tau_prev = frame[TAU_PREV].copy() if fs[FS_HAS_PREV] else None
+            try:
+                frame[D_OBS] = observer.update(v, robot.dynamics(q, v), tau_prev)
+            except NonFiniteError:
+                return 0
+            return int(np.all(np.isfinite(frame[D_OBS])))
+
+        def undo():
+            vars(observer).update(saved)
+        return estimate, undo
+
+    def law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
+        """The compiled law's τ with every term given; its state advanced by one period.
+
+        For a subclass's own :meth:`law` (the ``"python"`` path) to build on: the law's
+        stages run on these terms, an observer's :meth:`~DisturbanceObserver.update`
+        subtracted.
+
+        Raises:
+            NonFiniteTorqueError: τ or the law's new state is not finite (nothing of the law
+                committed).
+        """
+        state, frame = self.state, self.state.frame
+        frame.z1[:] = z1
+        frame.dz1[:] = dz1
+        frame.M[:] = terms.M
+        observer = self.observer
+        frame.observe(observer is not None)
+        if observer is not None:
+            try:
+                frame.d_obs[:] = observer.update(v, terms, self.tau_prev)
+            except NonFiniteError:  # the torque is not finite: said below, naming a joint
+                frame.d_obs[:] = np.nan
+        q, q_d, v_d = self._sample
+        stages, own = state.law.stages, state.law_state.args
+        args = (q, np.asarray(v, float), q_d, v_d, np.asarray(a_d, float), terms.M, terms.C,
+                terms.G, *frame.args, *own)
+        if not stages["law"].entry(*args):
+            raise_nonfinite(self.robot, state)
+        if "law_commit" in stages:
+            stages["law_commit"].entry(*args)
+        return frame.w[TAU_NEW].copy()
+
+    #: (q, q_d, q̇_d) of the period in progress on the python path (:meth:`law` reads them).
+    _sample: tuple = ()
+
     def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
         """The python path (:meth:`Controller._step`), undone if its torque is not finite.
 
-        With a safety layer: its guard before the law and its shaping after (the kernels of
-        the compiled paths), and a bad measurement held.
+        With a safety layer: its guard before the law and its shaping (and the law's hedge)
+        after, the compiled stages; a bad measurement held.
         """
-        safety = self.state.safety
-        if safety.on:
-            try:
-                qc, vc = self._checked(q, v, q_d, v_d, a_d)[:2]
-            except NonFiniteError:
+        state, safety = self.state, self.state.safety
+        try:
+            q, v, q_d, v_d, a_d = self._checked(q, v, q_d, v_d, a_d)
+        except NonFiniteError:
+            if safety.on:
                 return self._hold(q, v)
-            G = self.robot.gravity(qc)
-            w, wm, cs = self.state.w, self.state.wm, self.state.cs
-            if kernels().safety_guard(qc, vc, G, w, cs, *safety.args):
-                return self.state.tau.copy()
-        saved = [a.copy() for a in self.state.args]
+            raise
+        self._sample = (q, q_d, v_d)
+        frame = state.frame
+        stages = {name: piece.entry for name, (piece, _) in state.stages().items()}
+        G = self.robot.gravity(q) if safety.on else None
+        inputs = (q, v, q_d, v_d, a_d, frame.M, frame.M, G)
+        if safety.on and stages["guard"](*inputs, *frame.args, *safety.args):
+            return frame.tau.copy()
+        saved = [a.copy() for part in (frame, state.law_state) for a in part.args]
         observer = None if self.observer is None else copy.deepcopy(vars(self.observer))
         try:
             tau = super()._step(q, v, q_d, v_d, a_d)
         except (NonFiniteError, ShapeError) as exc:  # the law's or the observer's: undo both
-            for buffer, before in zip(self.state.args, saved, strict=True):
+            for buffer, before in zip((a for p in (frame, state.law_state) for a in p.args),
+                                      saved, strict=True):
                 buffer[...] = before
             if observer is not None:
                 vars(self.observer).update(observer)
             if safety.on and isinstance(exc, NonFiniteError):
                 return self._hold(q, v)
             raise
+        frame.tau[:] = tau
         if safety.on:
-            self.state.tau[:] = tau
-            kernels().safety_shape(qc, vc, G, w, wm, cs, *safety.args)
-            tau = self.state.tau.copy()
+            stages["shape"](*inputs, *frame.args, *safety.args)
+            if "hedge" in stages:
+                stages["hedge"](*inputs, *frame.args, *state.law_state.args)
+            tau = frame.tau.copy()
         return tau
 
     def _hold(self, q, v) -> np.ndarray:
@@ -500,19 +580,13 @@ class CompiledController(Controller):
         reached at the rate limit. The observer skips the sample (its next one-step
         estimate starts afresh instead of spanning the gap).
         """
-        sv, ss = self.state.safety.args
-        ss[SS_HELD] += 1.0
-        sv[SV_N_HOLD] += 1.0
-        if ss[SS_FAULT] == 0.0 and ss[SS_HELD] > ss[SS_HOLD_MAX]:
-            ss[SS_FAULT], ss[SS_FAULT_JOINT] = FAULT_MEASUREMENT, self._bad_joint(q, v)
-            ss[SS_FAULT_SAMPLE] = ss[SS_COUNT]
-        if ss[SS_FAULT] != 0.0:  # the fault torque with q̇ unknown: G alone, at the rate limit
-            kernels().safe_torque(np.zeros(self.robot.nv), sv[SV_GRAV].copy(), self.state.w, sv)
+        safety, tau, sv = self.state.safety, self.state.tau, self.state.safety.sv
+        if safety.hold(self._bad_joint(q, v)):  # the fault torque with q̇ unknown: G alone
+            safety_kernels.safe_torque(np.zeros(self.robot.nv), sv[SV_GRAV].copy(), tau, sv)
         if self.observer is not None:
             self.observer.skip_sample()
-        ss[SS_COUNT] += 1.0
-        self.state.tau[:] = sv[SV_LAST]
-        return self.state.tau.copy()
+        tau[:] = safety.last
+        return tau.copy()
 
     def _bad_joint(self, q, v) -> int:
         """The first joint whose measured q̇, else q, is not finite (0 when none can be told)."""
@@ -527,12 +601,12 @@ class CompiledController(Controller):
     @property
     def fault(self) -> SafetyFault | None:
         """The safety layer's fault since reset, or ``None`` (also without a layer)."""
-        ss = self.state.safety.ss
-        if ss[SS_FAULT] == 0.0:
+        at = self.state.safety.fault_at()
+        if at is None:
             return None
-        return SafetyFault(float(ss[SS_FAULT_SAMPLE]) * self.dt,
-                           self.robot.dof_joint_names[int(ss[SS_FAULT_JOINT])],
-                           FAULT_CAUSES[int(ss[SS_FAULT])])
+        cause, joint, sample = at
+        return SafetyFault(float(sample) * self.dt, self.robot.dof_joint_names[joint],
+                           FAULT_CAUSES[cause])
 
     def safety_report(self) -> dict | None:
         """Interventions per kind and per joint since reset, and the fault (for metrics).
@@ -541,24 +615,26 @@ class CompiledController(Controller):
         """
         if self.safety is None:
             return None
-        sv = self.state.safety.sv
         names = self.robot.dof_joint_names
-        report = {kind: {name: int(n) for name, n in zip(names, sv[row], strict=True)}
-                  for kind, row in zip(INTERVENTIONS, (SV_N_SAT, SV_N_RATE, SV_N_POS, SV_N_HOLD),
-                                       strict=True)}
+        report = {kind: {name: int(n) for name, n in zip(names, counts, strict=True)}
+                  for kind, counts in zip(INTERVENTIONS, self.state.safety.counts(), strict=True)}
         fault = self.fault
         report["fault"] = None if fault is None else fault._asdict()
         return report
 
-    def _committed(self, ok: bool) -> None:
-        """Raise NonFiniteTorqueError when a law kernel did not commit (python path)."""
-        if not ok:
-            from absmc.compiled.step import raise_nonfinite
+    @property
+    def d_hat(self) -> np.ndarray | None:
+        """The observer's estimate d̂ (nv,) in [N·m], or ``None`` without an observer."""
+        return None if self.observer is None else np.array(self.observer.d_hat, float)
 
-            raise_nonfinite(self.robot, self.state)
+    @property
+    def D_hat(self) -> np.ndarray | None:
+        """The adaptive estimate D̂ (nv,) in [N·m] for the next step, or ``None``."""
+        D_hat = self.state.D_hat
+        return None if D_hat is None else D_hat.copy()
 
-    def _load_terms(self, z1: np.ndarray, dz1: np.ndarray, terms: DynamicsTerms) -> None:
-        """Put z1, ż1 and M into the state's buffers (python path)."""
-        self.state.z1[:] = z1
-        self.state.dz1[:] = dz1
-        self.state.M[:] = terms.M
+    def estimate_buffers(self):
+        """d̂ and D̂ in the step's buffers when the whole step runs compiled; else ``None``."""
+        if self._run is None or not self._observer_compiled:
+            return None
+        return (None if self.observer is None else self.observer.d_hat), self.state.D_hat

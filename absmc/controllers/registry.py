@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from absmc.controllers.base import Controller
 from absmc.errors import ConfigurationError
-from absmc.gains import Gains
+from absmc.gains import LawGains
 from absmc.robot import Robot
 from absmc.safety import Safety
 
@@ -61,14 +61,17 @@ def controller_label(name: str) -> str:
     return name if cls is None or not cls.label else cls.label
 
 
-def make_controller(name: str, robot: Robot, gains: Gains | None = None,
+def make_controller(name: str, robot: Robot, gains: LawGains | None = None,
                     dt: float = 1e-3, safety: Safety | None = None) -> Controller:
     """A registered controller by its short name: ``"smc"``, ``"absmc"``, ``"ndo_absmc"``, ….
 
     Args:
         name: A key of :data:`CONTROLLERS`.
         robot: The controller's model of the arm.
-        gains: Its gains; the class's default when ``None``.
+        gains: Its gains (of the class's :attr:`~absmc.Controller.gains_class`), or
+            ``None`` for the class's default rule. Gains of another class (the shared
+            :class:`absmc.Gains` of the paper's three, given to a controller whose gains are
+            its own) are not its: it takes its default rule (its ``gains`` say which).
         dt: Control period h in [s].
         safety: The safety layer (:class:`absmc.Safety`) between the law and the actuators,
             or ``None``; given to the class only when it is not ``None``.
@@ -82,4 +85,16 @@ def make_controller(name: str, robot: Robot, gains: Gains | None = None,
         raise ConfigurationError(
             f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}"
         ) from None
+    gains = gains_of(name, robot, gains)
     return cls(robot, gains, dt) if safety is None else cls(robot, gains, dt, safety=safety)
+
+
+def gains_of(name: str, robot: Robot, gains: LawGains | None = None) -> LawGains:
+    """The gains :func:`make_controller` gives controller ``name`` on ``robot``.
+
+    ``gains`` when they are of its class's gains class, else its default rule.
+    """
+    cls = CONTROLLERS[name]
+    if gains is not None and isinstance(gains, cls.gains_class):
+        return gains
+    return cls.gains_class.for_robot(robot)

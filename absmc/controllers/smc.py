@@ -2,11 +2,71 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from absmc.compiled import pieces
+from absmc.compiled.compose import CompiledLaw
+from absmc.compiled.layout import D_OBS, DZ1, FS_OBSERVED, M_SYM, PARENT, TAU_NEW, Z1
+from absmc.compiled.linalg import _tree_matvec
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
-from absmc.robot import DynamicsTerms
+
+# Rows (ROWS, nv): the gains, s, then scratch: the acceleration command u, M u, C q̇, this
+# step's s before it is committed. No matrices, no scalars.
+C1, K1, GAMMA, DELTA, S, U, MU, NLE, S_NEW = range(9)
+ROWS, MATS, SIZE = S_NEW + 1, 0, 0
+#: The row of each gain of :class:`absmc.Gains` the law uses.
+GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA}
+
+
+@pieces.piece
+def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
+    """τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G (− d̂ with an observer) into τ_new; 1 if finite."""
+    n = w.shape[1]
+    M = fm[M_SYM]
+    parent = fw[PARENT].view(np.int64)
+    z1, dz1, s_new, u = fw[Z1], fw[DZ1], w[S_NEW], w[U]
+    for i in range(n):
+        lam = w[C1, i] + w[K1, i]
+        s_new[i] = dz1[i] + lam * z1[i]
+        u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * np.sign(s_new[i])
+    nle, mu, tau = w[NLE], w[MU], fw[TAU_NEW]
+    _tree_matvec(C, parent, v, nle, False)
+    _tree_matvec(M, parent, u, mu, False)
+    observed = fs[FS_OBSERVED] != 0.0
+    ok = True
+    for i in range(n):
+        tau[i] = mu[i] + (nle[i] + G[i])
+        if observed:
+            tau[i] = tau[i] - fw[D_OBS, i]
+        ok = ok and math.isfinite(tau[i])
+    return 1 if ok else 0
+
+
+@pieces.piece
+def law_commit(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
+    """Commit this step's s."""
+    for i in range(w.shape[1]):
+        w[S, i] = w[S_NEW, i]
+    return 0
+
+
+def _law_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):
+    return law(*pieces.views(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv, ROWS, MATS, SIZE))
+
+
+def _law_commit_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):
+    return law_commit(*pieces.views(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv, ROWS, MATS,
+                                    SIZE))
+
+
+#: The law's compiled form: its stages and layout.
+COMPILED = CompiledLaw(
+    stages={"law": pieces.Piece.of(law, _law_raw),
+            "law_commit": pieces.Piece.of(law_commit, _law_commit_raw)},
+    rows=ROWS, mats=MATS, size=SIZE, gain_rows=GAIN_ROWS, named={"s": S})
 
 
 @register
@@ -19,23 +79,10 @@ class SMC(CompiledController):
         τ = M (q̈_d − λ ż_1 − K\\,\\mathrm{sgn}(s)) + C q̇ + G, \\quad K = δ γ.
 
     The surface and the switching gain are the ones ABSMC uses, so the three methods of
-    the paper's comparison share their gains (docs/design.md §4). The law is compiled
-    (:mod:`absmc.compiled.kernels`).
+    the paper's comparison share their gains (docs/design.md §4). The law runs compiled
+    (its stages above); an observer given to it is subtracted, d̂ from its estimate.
     """
 
     name = "smc"
     label = "conventional SMC"
-    compiled_law = "smc_step"
-
-    def estimate_buffers(self):
-        """No observer and no adaptive estimate (on a compiled path)."""
-        return None if self._run is None else (None, None)
-
-    def law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
-        """τ of docs/design.md §4 with every term given."""
-        from absmc.compiled import kernels
-
-        self._load_terms(z1, dz1, terms)
-        w, wm, cs = self.state.args[:3]
-        self._committed(kernels.smc_law(v, a_d, terms.C, terms.G, w, wm, cs))
-        return self.state.tau.copy()
+    compiled_law = COMPILED

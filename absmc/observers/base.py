@@ -16,11 +16,13 @@ class DisturbanceObserver(ABC):
     per period with the measured state, the dynamics terms at it and the torque it
     applied over the period that just ended.
 
-    An observer whose update also exists as a compiled kernel declares it with
-    ``runs_compiled = True`` and keeps its state in ``self.state`` (an
-    :class:`absmc.compiled.layout.ObserverState`); the controller's compiled step then runs
-    that kernel instead of calling :meth:`update`. A subclass that overrides :meth:`update`
-    runs its own update (``runs_compiled`` is then ``False`` unless it says otherwise).
+    An observer whose update also exists compiled declares it with ``runs_compiled =
+    True`` and its two stages in :attr:`stages` (``"estimate"`` and ``"observer_commit"``,
+    :mod:`absmc.compiled.pieces`), and keeps its state in ``self.state`` (an
+    :class:`absmc.compiled.layout.Buffers` laid out in its own file); a controller's
+    compiled step then runs those stages instead of calling :meth:`update`, whatever its
+    law (docs/design.md §8.1). A subclass that overrides :meth:`update` runs its own update
+    (``runs_compiled`` is then ``False`` unless it says otherwise).
     """
 
     #: Current estimate d̂ (nv,) in [N·m].
@@ -28,6 +30,8 @@ class DisturbanceObserver(ABC):
 
     #: Whether a compiled kernel computes exactly :meth:`update` (docs/design.md §8.1).
     runs_compiled: bool = False
+    #: The compiled stages by name (:mod:`absmc.compiled.pieces`), or ``None``.
+    stages: dict | None = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -37,6 +41,14 @@ class DisturbanceObserver(ABC):
     @abstractmethod
     def reset(self, nv: int) -> None:
         """Forget the past; d̂ = 0."""
+
+    def use_tree(self, parents) -> None:  # noqa: B027 -- a hook: most observers need no tree
+        """Take M and C with the sparsity of this kinematic tree inside a compiled step.
+
+        Args:
+            parents: Each velocity coordinate's parent, −1 for a root
+                (:func:`absmc.compiled.layout.tree_parents`).
+        """
 
     def skip_sample(self) -> None:  # noqa: B027 -- a hook: nothing to do for most observers
         """The controller took no sample this period (its safety layer held the torque).

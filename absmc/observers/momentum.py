@@ -46,11 +46,77 @@ References:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from absmc.compiled import pieces
+from absmc.compiled.layout import D_OBS, FS_HAS_PREV, M_SYM, PARENT, TAU_PREV, Buffers
+from absmc.compiled.linalg import _tree_matvec
 from absmc.errors import ConfigurationError, GainsError
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms
+
+# Rows (MO_ROWS, nv): d̂ = r_k, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, e^{−hK_O}, then
+# scratch: p_k, and this sample's d̂ and β before they are committed. Scalars: whether a
+# previous sample exists, h [s]. No matrices.
+MO_DHAT, MO_PPREV, MO_BPREV, MO_DECAY, MO_P, MO_DNEW, MO_BNEW = range(7)
+MO_ROWS, MO_MATS = MO_BNEW + 1, 0
+MS_HAS_PREV, MS_DT = range(2)
+MS_SIZE = MS_DT + 1
+
+
+@pieces.piece
+def estimate(q, v, q_d, v_d, a_d, M, C, G, fw, fm, fs, w, m, s):
+    """This sample's d̂_k into the frame and scratch (1 when finite; class docstring).
+
+    M and C are read on the tree's pattern (docs/design.md §8.6).
+    """
+    n = v.shape[0]
+    parent = fw[PARENT].view(np.int64)
+    p, d_new, beta = w[MO_P], w[MO_DNEW], w[MO_BNEW]
+    _tree_matvec(fm[M_SYM], parent, v, p, False)
+    ready = s[MS_HAS_PREV] != 0.0 and fs[FS_HAS_PREV] != 0.0
+    dt = s[MS_DT]
+    for i in range(n):
+        d_new[i] = w[MO_DHAT, i]
+        if ready:
+            y = (p[i] - w[MO_PPREV, i]) / dt - fw[TAU_PREV, i] - w[MO_BPREV, i]
+            d_new[i] *= w[MO_DECAY, i]
+            d_new[i] += (1.0 - w[MO_DECAY, i]) * y
+    _tree_matvec(C, parent, v, beta, True)
+    ok = True
+    for i in range(n):
+        beta[i] -= G[i]
+        fw[D_OBS, i] = d_new[i]
+        ok = ok and math.isfinite(beta[i]) and math.isfinite(d_new[i]) and math.isfinite(p[i])
+    return 1 if ok else 0
+
+
+@pieces.piece
+def commit(q, v, q_d, v_d, a_d, M, C, G, fw, fm, fs, w, m, s):
+    """Commit :func:`estimate`'s d̂_k and keep p_k, β_k for the next sample."""
+    for i in range(v.shape[0]):
+        w[MO_DHAT, i] = w[MO_DNEW, i]
+        w[MO_PPREV, i] = w[MO_P, i]
+        w[MO_BPREV, i] = w[MO_BNEW, i]
+    s[MS_HAS_PREV] = 1.0
+    return 0
+
+
+def _estimate_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):
+    return estimate(*pieces.views(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv, MO_ROWS, MO_MATS,
+                                  MS_SIZE))
+
+
+def _commit_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):
+    return commit(*pieces.views(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv, MO_ROWS, MO_MATS,
+                                MS_SIZE))
+
+
+#: The momentum observer's stages in a compiled step.
+STAGES = {"estimate": pieces.Piece.of(estimate, _estimate_raw),
+          "observer_commit": pieces.Piece.of(commit, _commit_raw)}
 
 
 class MomentumObserver(DisturbanceObserver):
@@ -70,6 +136,9 @@ class MomentumObserver(DisturbanceObserver):
             that is not finite and > 0.
         ConfigurationError: ``dt`` is not a finite number > 0.
     """
+
+    runs_compiled = True
+    stages = STAGES
 
     def __init__(self, K_O, dt: float):
         try:
@@ -92,14 +161,21 @@ class MomentumObserver(DisturbanceObserver):
         self._allocate(gain.size if gain.ndim == 1 else 0)
 
     def _allocate(self, nv: int) -> None:
-        K = self._K = np.broadcast_to(self.K_O, (nv,)).astype(float)
-        #: e^{−h K_O} per joint: the error map of one period (nv,).
-        self.decay = np.exp(-self.dt * K)
-        #: The estimate r_k = d̂_k (nv,) in [N·m], updated in place.
-        self.d_hat = np.zeros(nv)
-        self._p_prev = np.zeros(nv)  # p_{k−1} = M_{k−1} q̇_{k−1}
-        self._beta_prev = np.zeros(nv)  # C_{k−1}ᵀ q̇_{k−1} − G_{k−1}
-        self._has_prev = False
+        self._K = np.broadcast_to(self.K_O, (nv,)).astype(float)
+        #: The compiled state (the layout above), which :meth:`update` uses too.
+        self.state = Buffers(nv, MO_ROWS, MO_MATS, MS_SIZE)
+        self.state.w[MO_DECAY] = np.exp(-self.dt * self._K)
+        self.state.s[MS_DT] = self.dt
+
+    @property
+    def decay(self) -> np.ndarray:
+        """e^{−h K_O} per joint (nv,): the error map of one period."""
+        return self.state.w[MO_DECAY]
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        """The estimate r_k = d̂_k (nv,) in [N·m] (a view, updated in place)."""
+        return self.state.w[MO_DHAT]
 
     def reset(self, nv: int) -> None:
         """Forget the past: d̂ = 0, no previous sample.
@@ -117,7 +193,7 @@ class MomentumObserver(DisturbanceObserver):
 
     def skip_sample(self) -> None:
         """No sample this period: the next update keeps d̂ and only takes its sample."""
-        self._has_prev = False
+        self.state.s[MS_HAS_PREV] = 0.0
 
     @property
     def gains_per_joint(self) -> np.ndarray:
@@ -146,12 +222,13 @@ class MomentumObserver(DisturbanceObserver):
             A copy of d̂_k (nv,) in [N·m].
         """
         v = np.asarray(v, dtype=float)
+        w, s = self.state.w, self.state.s
         p = terms.M @ v
-        if self._has_prev and tau_prev is not None:
-            y = (p - self._p_prev) / self.dt - np.asarray(tau_prev, dtype=float) - self._beta_prev
-            self.d_hat *= self.decay
-            self.d_hat += (1.0 - self.decay) * y
-        self._p_prev[:] = p
-        self._beta_prev[:] = terms.C.T @ v - terms.G
-        self._has_prev = True
+        if s[MS_HAS_PREV] and tau_prev is not None:
+            y = (p - w[MO_PPREV]) / self.dt - np.asarray(tau_prev, dtype=float) - w[MO_BPREV]
+            self.d_hat[:] *= self.decay
+            self.d_hat[:] += (1.0 - self.decay) * y
+        w[MO_PPREV] = p
+        w[MO_BPREV] = terms.C.T @ v - terms.G
+        s[MS_HAS_PREV] = 1.0
         return self.d_hat.copy()

@@ -27,9 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from absmc.compiled import bridge
-from absmc.compiled.layout import CS_APPLIED, SS_FAULT, TAU_APPLIED
+from absmc.compiled.layout import FS_APPLIED, TAU_APPLIED
 from absmc.errors import DivergenceError, PlantError
 from absmc.plants import mujoco_log, mujoco_private
+from absmc.safety.state import SS_FAULT
 
 if TYPE_CHECKING:
     from absmc.controllers.base import Controller
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
 
 #: Why :meth:`CompiledPeriods.run`'s C++ loop stopped (``enum LoopStop``).
 DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE = range(6)
+
 
 def why_not(plant: MujocoPlant, controller: Controller, sensed: bool) -> str:
     """Why this run cannot take the compiled loop, or ``""`` when it can."""
@@ -113,7 +115,7 @@ class CompiledPeriods:
             "rec_Dhat": None if Dhat is None else rec["D_hat"],
             "rec_p": None if momentum is None else momentum[0],
             "rec_beta": None if momentum is None else momentum[1],
-            "tau": state.tau, "applied_in": state.w[TAU_APPLIED], "cs": state.cs,
+            "tau": state.tau, "applied_in": state.frame.w[TAU_APPLIED], "cs": state.frame.s,
             "ss": state.safety.ss, "dhat": dhat, "Dhat": Dhat,
             "plant_q": plant._q, "plant_v": plant._v, "plant_applied": self._applied}
         # the loop holds these for its lifetime; it writes into the records, the plant's
@@ -122,7 +124,7 @@ class CompiledPeriods:
         self._loop = bridge._native.MujocoLoop(  # the buffers by name (LOOP_BUFFERS in C++)
             controller._run.native_step, mujoco_private.loop_functions(), plant.model, data,
             mujoco_private.raw_pointers(plant.model, data), self._buffers,
-            (rows, plant.substeps, bool(feed_applied), bool(plant._limited), CS_APPLIED,
+            (rows, plant.substeps, bool(feed_applied), bool(plant._limited), FS_APPLIED,
              SS_FAULT), float(plant.velocity_bound))
 
     @property
