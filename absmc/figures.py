@@ -20,6 +20,18 @@ from absmc.simulate import SimulationResult
 #: Line colour per controller, so every figure uses the same one.
 COLOURS = {"smc": "tab:orange", "absmc": "tab:green", "ndo_absmc": "tab:blue",
            "ndo_absmc_gmo": "tab:purple"}
+#: Colours of the other controllers, in the order they registered (then repeating).
+_OTHER_COLOURS = ("tab:red", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan",
+                  "black", "gold", "navy", "lime")
+
+
+def colour(name: str) -> str:
+    """A controller's colour in every figure: the paper's fixed ones, else one of its own."""
+    if name in COLOURS:
+        return COLOURS[name]
+    others = [n for n in CONTROLLERS if n not in COLOURS]
+    index = others.index(name) if name in others else len(others)
+    return _OTHER_COLOURS[index % len(_OTHER_COLOURS)]
 
 
 def __getattr__(name: str):
@@ -138,8 +150,8 @@ def tracking_figure(results: dict[str, SimulationResult], path: Path) -> Path:
         ax_q.plot(first.t, first.q_ref[:, j], "k--", lw=1.2, label="reference")
         ax_v.plot(first.t, first.v_ref[:, j], "k--", lw=1.2, label="reference")
         for name, res in results.items():
-            ax_q.plot(res.t, res.q[:, j], color=COLOURS.get(name), lw=1, label=_label(name, res))
-            ax_v.plot(res.t, res.v[:, j], color=COLOURS.get(name), lw=0.8, label=_label(name, res))
+            ax_q.plot(res.t, res.q[:, j], color=colour(name), lw=1, label=_label(name, res))
+            ax_v.plot(res.t, res.v[:, j], color=colour(name), lw=0.8, label=_label(name, res))
         ax_q.set_ylabel(f"q{j + 1} [rad]")
         ax_v.set_ylabel(f"dq{j + 1}/dt [rad/s]")
         ax_v.set_xlabel("t [s]")
@@ -157,7 +169,7 @@ def error_figure(results: dict[str, SimulationResult], tolerances: np.ndarray, p
     fig, blocks = joint_axes(plt, nv, 1, 3.5, "Position error")
     for j, (ax,) in enumerate(blocks):
         for name, res in results.items():
-            ax.semilogy(res.t, np.abs(res.z1[:, j]) + 1e-12, color=COLOURS.get(name), lw=0.8,
+            ax.semilogy(res.t, np.abs(res.z1[:, j]) + 1e-12, color=colour(name), lw=0.8,
                         label=_label(name, res))
         ax.axhline(tolerances[j], color="k", ls=":", lw=1, label="2 % settling band")
         ax.set_ylim(1e-7, 1)
@@ -178,7 +190,7 @@ def torque_figure(results: dict[str, SimulationResult], path: Path) -> Path:
         res = results[name]
         for j in range(nv):
             ax = blocks[j][i]
-            ax.plot(res.t, res.tau[:, j], color=COLOURS.get(name), lw=0.5)
+            ax.plot(res.t, res.tau[:, j], color=colour(name), lw=0.5)
             ax.set_ylabel(f"τ{j + 1} [N·m]")
             ax.set_title(f"{_label(name, res)}, joint {j + 1}", fontsize=9)
     for block in blocks:
@@ -195,7 +207,7 @@ def observer_figure(result: SimulationResult, path: Path) -> Path:
         f"Disturbance and its estimate, {result.controller} (cf. paper Fig. 4)", sharex=True)
     for j, (ax, ax_e) in enumerate(blocks):
         ax.plot(result.t, result.observed_d[:, j], "k", lw=1.2, label="true d")
-        ax.plot(result.t, result.d_hat[:, j], color=COLOURS.get(result.controller, "tab:blue"),
+        ax.plot(result.t, result.d_hat[:, j], color=colour(result.controller),
                 lw=1, ls="--", label="estimate d̂")
         ax.set_ylabel(f"d{j + 1} [N·m]")
         ax.set_title(f"joint {j + 1}")

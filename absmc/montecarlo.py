@@ -538,7 +538,7 @@ def _finite(obj):
 
 
 def _boxplot(rows: list[dict], controllers: tuple[str, ...], path: Path) -> Path:
-    from absmc.figures import COLOURS, pyplot, save_figure
+    from absmc.figures import colour, pyplot, save_figure
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.8))
@@ -548,7 +548,7 @@ def _boxplot(rows: list[dict], controllers: tuple[str, ...], path: Path) -> Path
         box = ax.boxplot(data, patch_artist=True)
         ax.set_xticks(range(1, len(controllers) + 1), controllers)
         for patch, c in zip(box["boxes"], controllers, strict=True):
-            patch.set_facecolor(COLOURS.get(c, "tab:gray"))
+            patch.set_facecolor(colour(c))
         ax.set_yscale("log")
         ax.set_title(key, fontsize=9)
     fig.suptitle(f"{len(rows) // len(controllers)} seeded trials (worst joint per trial)")

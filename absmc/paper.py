@@ -31,6 +31,7 @@ from absmc.controllers import (
     controller_label,
     make_controller,
 )
+from absmc.controllers.registry import gains_of
 from absmc.disturbances import paper_disturbance
 from absmc.gains import Gains
 from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
@@ -253,8 +254,10 @@ def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResul
     when it faulted, ``safety_fault`` (and no §6 metrics: ``metrics`` leaves it out).
     """
     controllers = {}
+    robot = Robot.paper()
     for name, res in results.items():
-        entry = {"gains": scenario.gains.to_dict()}
+        entry = {"gains": (scenario.gains if name == GMO_CONTROLLER
+                           else gains_of(name, robot, scenario.gains)).to_dict()}
         if name in metrics:
             entry.update(metrics[name].to_dict())
         entry["paper_reported"] = PAPER_REPORTED.get(name)

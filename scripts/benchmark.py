@@ -40,6 +40,7 @@ import pinocchio as pin
 
 import absmc
 from absmc.compiled import bridge, pieces
+from absmc.controllers.registry import gains_of
 from absmc.paper import PaperScenario
 from absmc.plants import PinocchioPlant
 from absmc.track import TrackScenario
@@ -90,11 +91,12 @@ def _plain_step(name, robot, gains, sample):
     sys.path.insert(0, str(REPO / "tests"))
     try:
         import reference_impl
+
+        ctrl = reference_impl.make(name, robot, gains_of(name, robot, gains), 1e-3)
     except ImportError:
         return None
     finally:
         sys.path.pop(0)
-    ctrl = reference_impl.Controller(name, robot, gains, 1e-3)
     ctrl.reset()
     return lambda: ctrl(*sample)
 

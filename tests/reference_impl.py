@@ -54,8 +54,50 @@ class NDO:
         return self.d_hat
 
 
+class MO:
+    """The momentum observer's exact discrete form (absmc/observers/momentum.py docstring)."""
+
+    def __init__(self, K_O, dt):
+        self.K_O, self.dt = K_O, float(dt)
+
+    def reset(self, nv):
+        self.decay = np.exp(-self.dt * np.broadcast_to(np.asarray(self.K_O, float), (nv,)))
+        self.d_hat = np.zeros(nv)
+        self.p_prev = self.beta_prev = None
+
+    def update(self, v, t, tau_prev):
+        p = t["M"] @ v
+        if self.p_prev is not None and tau_prev is not None:
+            y = (p - self.p_prev) / self.dt - tau_prev - self.beta_prev
+            self.d_hat = self.decay * self.d_hat + (1.0 - self.decay) * y
+        self.p_prev = p
+        self.beta_prev = t["C"].T @ v - t["G"]
+        return self.d_hat
+
+
+#: Modules of plain versions of the baselines (docs/design.md §12); each defines
+#: ``PLAIN = {name: class}``, classes of :class:`Controller`'s interface.
+BASELINE_MODULES = ("reference_baselines", "reference_tde_adrc", "reference_sta_nft")
+
+
+def make(name, robot, gains, dt):
+    """The plain version of controller ``name`` with ``gains`` (its own class's)."""
+    if name in ("smc", "smc_boundary", "absmc", "ndo_absmc", "pd_gravity"):
+        return Controller(name, robot, gains, dt)
+    import importlib
+
+    for module in BASELINE_MODULES:
+        try:
+            plain = importlib.import_module(module).PLAIN
+        except ModuleNotFoundError:
+            continue
+        if name in plain:
+            return plain[name](robot, gains, dt)
+    raise KeyError(f"no plain version of {name!r}")
+
+
 class Controller:
-    """smc, absmc, ndo_absmc or pd_gravity (docs/design.md §2, §4, §12) with its gains."""
+    """smc, smc_boundary, absmc, ndo_absmc or pd_gravity (docs/design.md §2, §4, §12)."""
 
     def __init__(self, name, robot, gains, dt):
         self.name, self.robot, self.dt = name, robot, float(dt)
@@ -76,10 +118,11 @@ class Controller:
         g = self.g
         if self.name == "pd_gravity":
             tau = t["G"] - g["kp"] * z1 - g["kd"] * dz1
-        elif self.name == "smc":
+        elif self.name in ("smc", "smc_boundary"):
             lam = g["c1"] + g["k1"]
             s = dz1 + lam * z1
-            tau = t["M"] @ (a_d - lam * dz1 - g["delta"] * g["gamma"] * np.sign(s)) + t["nle"]
+            sigma = np.clip(s / g["rho"], -1.0, 1.0) if self.name == "smc_boundary" else np.sign(s)
+            tau = t["M"] @ (a_d - lam * dz1 - g["delta"] * g["gamma"] * sigma) + t["nle"]
         else:
             c1, k1, gamma = g["c1"], g["k1"], g["gamma"]
             z2 = dz1 + c1 * z1
@@ -99,7 +142,7 @@ class Controller:
 
     @property
     def D_hat_or_none(self):
-        return None if self.name in ("smc", "pd_gravity") else self.D_hat.copy()
+        return None if self.name in ("smc", "smc_boundary", "pd_gravity") else self.D_hat.copy()
 
 
 def _rk4_step(plant, q, v, tau, t, h, disturbance):
@@ -124,7 +167,7 @@ def _rk4_step(plant, q, v, tau, t, h, disturbance):
 def simulate(name, robot, gains, reference, *, duration, dt=1e-3, disturbance=None, q0=None,
              v0=None, substeps=4):
     """The closed loop of absmc.simulate (no torque limit), recorded as a dict of arrays."""
-    ctrl = Controller(name, robot, gains, dt)
+    ctrl = make(name, robot, gains, dt)
     plant = robot.copy()
     n_steps = int(round(duration / dt))
     q_d, _, _ = reference(0.0)
@@ -152,6 +195,33 @@ def simulate(name, robot, gains, reference, *, duration, dt=1e-3, disturbance=No
         for i in range(int(substeps)):
             q, v = _rk4_step(plant, q, v, tau, t + i * hs, hs, disturbance)
     out = {k: np.array(x) for k, x in rec.items()}
-    out["mdot_norm_sup"] = None if ctrl.observer is None else ctrl.observer.mdot_norm_sup
-    out["m_max_sup"] = None if ctrl.observer is None else ctrl.observer.m_max_sup
+    ndo = isinstance(ctrl.observer, NDO)
+    out["mdot_norm_sup"] = ctrl.observer.mdot_norm_sup if ndo else None
+    out["m_max_sup"] = ctrl.observer.m_max_sup if ndo else None
     return out
+
+
+#: Agreement expected between two ways of computing the same closed loop (another path,
+#: or this module): 1e-12 absolute for every law but these, relative to each signal's size
+#: (max(1, max |x|)) for these. ADRC's ESO multiplies its estimate's error by ω_o³ ≈ 7e5 1/s³
+#: (relative differences measured ≤ 5e-14). The super-twisting term |s|^{1/2} and NFTSMC's
+#: |ż1|^{2−p2} (p2 = 5/3) are not Lipschitz (their slope is unbounded at 0), so a rounding
+#: difference of 1e-16 near s = 0 or ż1 = 0 grows: measured up to 5e-11 (super-twisting, 1 s
+#: UR5 run under the paper's disturbance, native against bindings) and 5.3e-4 (NFTSMC, the
+#: same run: |ż1|^{1/3} maps 1e-15 rad/s to 1e-5 rad/s², docs/design.md §12.6), relative.
+#: Without a disturbance NFTSMC agrees to 1e-12 over 0.5 s (tests/test_sta_nft.py).
+AGREEMENT = {"adrc": 1e-12, "super_twisting": 1e-9, "nftsmc": 1e-3}
+#: Laws whose disturbed runs from two computations part by more than any tolerance that
+#: says "the same numbers": NFTSMC's 1 s UR5 run under the paper's disturbance with the
+#: test's η differs from this module's by 0.9 % of τ (measured); it is compared here over
+#: shorter or undisturbed runs only.
+DIVERGING = {"nftsmc"}
+
+
+def agreement(name, x):
+    """The absolute tolerance for signal ``x`` of controller ``name`` (:data:`AGREEMENT`)."""
+    if name not in AGREEMENT:
+        return 1e-12
+    x = np.asarray(x, dtype=float)
+    size = np.nanmax(np.abs(x)) if x.size and not np.isnan(x).all() else 0.0
+    return AGREEMENT[name] * max(1.0, float(size))

@@ -96,6 +96,9 @@ def test_version_matches_the_package_metadata():
 
 
 def test_controllers_registry():
-    assert set(absmc.CONTROLLERS) == {"smc", "absmc", "ndo_absmc", "pd_gravity"}
+    assert set(absmc.CONTROLLERS) == {"smc", "absmc", "ndo_absmc", "pd_gravity",
+                                      "computed_torque", "computed_torque_mo",
+                                      "computed_torque_ndo", "smc_boundary", "super_twisting",
+                                      "nftsmc", "tde", "adrc"}
     for name, cls in absmc.CONTROLLERS.items():
         assert issubclass(cls, absmc.Controller) and cls.name == name

@@ -6,6 +6,8 @@ and it runs native, with either observer and behind the safety layer, with the n
 its plain NumPy version (``tests/reference_impl.py``).
 """
 
+import inspect
+
 import numpy as np
 import pytest
 import reference_impl as ref
@@ -14,7 +16,9 @@ import absmc
 from absmc.controllers.pd_gravity import PDGravity, PDGravityGains
 from absmc.errors import ConfigurationError, GainsError
 
-LAWS = ("smc", "absmc", "ndo_absmc", "pd_gravity")
+#: Every registered controller that runs compiled (a baseline joins when it registers).
+LAWS = tuple(name for name, cls in absmc.CONTROLLERS.items()
+             if issubclass(cls, absmc.controllers.CompiledController))
 OBSERVERS = {"none": lambda dt: None,
              "ndo": lambda dt: absmc.NonlinearDisturbanceObserver(60.0, dt),
              "momentum": lambda dt: absmc.MomentumObserver(20.0, dt)}
@@ -25,24 +29,37 @@ def _reference(robot):
 
 
 def _make(name, robot, observer, safety):
+    """The controller with this observer (``None`` when its class fixes its own)."""
     cls = absmc.CONTROLLERS[name]
     kwargs = {"safety": absmc.Safety(torque_rate_limit=2000.0)} if safety else {}
-    if name != "absmc" and observer != "none":  # absmc's class takes no observer
+    if observer != "none":
+        if not _takes_observer(name):
+            return None
         kwargs["observer"] = OBSERVERS[observer](1e-3)
-    elif name == "absmc" and observer != "none":
-        return None
     return cls(robot, None, 1e-3, **kwargs)
 
 
-@pytest.mark.parametrize("safety", [False, True], ids=["plain", "safety"])
-@pytest.mark.parametrize("observer", list(OBSERVERS))
-@pytest.mark.parametrize("name", LAWS)
+def _takes_observer(name):
+    return "observer" in inspect.signature(absmc.CONTROLLERS[name]).parameters
+
+
+#: Every law × observer × safety layer on or off; the fast suite runs each law once, with
+#: the observer and the layer taking turns, the slow one the whole product.
+_COMBINATIONS = [(name, observer, safety) for name in LAWS for observer in OBSERVERS
+                 for safety in (False, True)]
+_TURNS = {(name, list(OBSERVERS)[k % 3] if _takes_observer(name) else "none", k % 2 == 1)
+          for k, name in enumerate(LAWS)}
+
+
+@pytest.mark.parametrize("name, observer, safety", [
+    c if c in _TURNS else pytest.param(*c, marks=pytest.mark.slow) for c in _COMBINATIONS],
+    ids=[f"{n}-{o}-{'safety' if s else 'plain'}" for n, o, s in _COMBINATIONS])
 def test_every_law_observer_and_safety_runs_native_as_on_the_bindings(name, observer, safety,
                                                                       robot_copy, monkeypatch):
     robot = robot_copy("ur5")
     native = _make(name, robot, observer, safety)
     if native is None:
-        pytest.skip("absmc takes no observer")
+        pytest.skip(f"{name}'s class fixes its observer")
     assert native.path.name == "native", native.path
     monkeypatch.setenv("ABSMC_NATIVE", "0")
     slow_robot = robot_copy("ur5")

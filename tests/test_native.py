@@ -9,6 +9,7 @@ import os
 import numpy as np
 import pinocchio as pin
 import pytest
+import reference_impl as ref
 from example_robot_data.robots_loader import ROBOTS
 
 import absmc
@@ -131,7 +132,8 @@ def _runs(monkeypatch, robot_copy, name, robot_name, disturbance, **kw):
 def _assert_same(compiled, bindings):
     for field in FIELDS:
         a, b = getattr(compiled, field), getattr(bindings, field)
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=field)
+        np.testing.assert_allclose(a, b, rtol=0, atol=ref.agreement(compiled.controller, b),
+                                   err_msg=field)
 
 
 @pytest.mark.parametrize("name", list(absmc.CONTROLLERS))

@@ -35,26 +35,54 @@ def test_short_track_on_every_fixed_base_arm(name, robot_copy):
         warnings.simplefilter("always")
         robot = robot_copy(name)
         setup, _, results = run_track(robot, TrackScenario(duration=0.6,
-                                                           controllers=("ndo_absmc",)))
-    res = results["ndo_absmc"]
-    assert np.all(np.isfinite(res.tau)) and np.all(np.isfinite(res.q))
+                                                           controllers=tuple(absmc.CONTROLLERS)))
+    failed = set()
+    for controller, res in results.items():
+        try:
+            _check_short_track(robot, controller, res, caught)
+        except AssertionError:
+            failed.add(controller)
+    known = {c for c, arms in SHORT_TRACK_SHORTFALLS.items() if name in arms}
+    assert failed == known, f"{name}: fails {sorted(failed)}, known {sorted(known)}"
+
+
+#: Controllers that do not converge on an arm within the sweep's 0.6 s (max |z1| ≤ 0.3 rad
+#: and |z1| < 0.05 rad at the end, ndo_absmc < 0.02), measured; the test fails when one
+#: of them does converge (then delete it here) or another does not. Reasons: the paper's
+#: SMC and ABSMC have no observer and lose Tiago's arm to the track disturbance at its
+#: effort limits (so do NFTSMC, which diverges there, and TDE); PD + gravity has no
+#: feedforward and lags the sinusoid on the light hands; linear ADRC's diagonal b0
+#: (docs/design.md §12.8) mismatches strongly coupled arms.
+_TIAGOS = {"tiago", "tiago_dual", "tiago_no_hand", "tiago_pro"}
+_HANDS = {"alex_nub_hands", "alex_psyonic_hands", "alex_sake_hands"}
+SHORT_TRACK_SHORTFALLS: dict[str, set[str]] = {
+    "smc": _TIAGOS, "absmc": _TIAGOS, "pd_gravity": _HANDS | {"tiago", "tiago_no_hand"},
+    "computed_torque": {"tiago_dual"}, "nftsmc": {"tiago"}, "tde": {"tiago"},
+    "adrc": _HANDS | _TIAGOS | {"allegro_left_hand", "allegro_right_hand", "kinova",
+                                "ur3_gripper", "ur3_limited", "xarm7"},
+}
+
+
+def _check_short_track(robot, controller, res, caught):
+    """Finite, within the URDF's limits, bounded and converging (or said too weak)."""
+    assert np.all(np.isfinite(res.tau)) and np.all(np.isfinite(res.q)), controller
     limit = robot.effort_limit
-    assert np.all(np.abs(res.tau_applied) <= limit + 1e-9)  # saturation at the URDF limits
+    assert np.all(np.abs(res.tau_applied) <= limit + 1e-9), controller  # saturated at limits
     too_weak = any(issubclass(w.category, EffortLimitWarning) and "cannot hold" in
                    str(w.message) for w in caught)
     if too_weak:  # the URDF's own limits cannot hold the arm up: we said so
         assert res.torque_limit_violations > 0
         return
     # bounded (saturation at small URDF limits may swing it past the initial 0.1 rad)
-    assert np.abs(res.z1).max() <= 0.3
-    assert np.abs(res.z1[-1]).max() < 0.02  # and converging
+    assert np.abs(res.z1).max() <= 0.3, controller
+    assert np.abs(res.z1[-1]).max() < (0.02 if controller == "ndo_absmc" else 0.05), controller
     lo, hi = robot.lower_position_limit, robot.upper_position_limit
     m = robot.model
     for i in range(1, m.njoints):
         j = m.joints[i]
         if j.nq == 1 and hi[j.idx_q] > lo[j.idx_q]:
-            assert np.all(res.q[:, j.idx_q] >= lo[j.idx_q] - 1e-6), m.names[i]
-            assert np.all(res.q[:, j.idx_q] <= hi[j.idx_q] + 1e-6), m.names[i]
+            assert np.all(res.q[:, j.idx_q] >= lo[j.idx_q] - 1e-6), (controller, m.names[i])
+            assert np.all(res.q[:, j.idx_q] <= hi[j.idx_q] + 1e-6), (controller, m.names[i])
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 
 from absmc.cli.console import _print_warnings
-from absmc.cli.options import _default_out, _joints, _load
+from absmc.cli.options import _controller_names, _default_out, _joints, _load
 
 
 def _cmd_montecarlo(args) -> int:
@@ -23,7 +23,7 @@ def _cmd_montecarlo(args) -> int:
     )
     from absmc.output import run_folder
 
-    controllers = tuple(c.strip() for c in args.controller.split(","))
+    controllers = _controller_names(args.controller, ())
     joints = _joints(args)
     config = MonteCarloConfig(robot=str(args.robot), trials=args.n, seed=args.seed,
                               duration=args.duration, mass_error=args.mass_error / 100.0,

@@ -67,3 +67,14 @@ def _plant_spec(args):
     joint_map = parse_joint_map(args.joint_map) if args.joint_map else {}
     return MujocoSpec(Path(args.plant), tuple(joint_map.items()),
                       replace_actuators=args.replace_actuators, mount_fixed=args.mount_fixed)
+
+
+def _controller_names(text: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
+    """``--controller``'s names: comma-separated, or ``all`` (every registered controller)."""
+    if text is None:
+        return default
+    if text.strip() == "all":
+        from absmc.controllers import CONTROLLERS
+
+        return tuple(CONTROLLERS)
+    return tuple(c.strip() for c in text.split(","))

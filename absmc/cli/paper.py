@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 
 from absmc.cli.console import _end, _print_warnings, _safety_lines
-from absmc.cli.options import _default_out, _plant_spec
+from absmc.cli.options import _controller_names, _default_out, _plant_spec
 from absmc.cli.safety import _paper_safety
 from absmc.cli.viewer import _replay, _serve
 from absmc.errors import ConfigurationError
@@ -26,6 +26,7 @@ def _cmd_paper(args) -> int:
 
     figures.import_in_background()  # while the runs go on (and wait for that compile)
     from absmc.cli import Progress  # absmc.cli's, looked up now: callers may replace it
+    from absmc.controllers import CONTROLLERS
     from absmc.output import run_folder
     from absmc.paper import (
         GMO_CONTROLLER,
@@ -43,6 +44,13 @@ def _cmd_paper(args) -> int:
     scenario = PaperScenario(duration=args.duration, dt=args.dt, seed=args.seed,
                              safety=_paper_safety(args), plant=_plant_spec(args))
     controllers = PAPER_CONTROLLERS + ((GMO_CONTROLLER,) if args.momentum_observer else ())
+    controllers += tuple(name for name in _controller_names(args.controllers, ())
+                         if name not in controllers)
+    unknown = [name for name in controllers
+               if name not in CONTROLLERS and name != GMO_CONTROLLER]
+    if unknown:
+        raise ConfigurationError(f"unknown controller {unknown[0]!r}; choose from "
+                                 f"{', '.join(CONTROLLERS)} or all")
     with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
         print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
               f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}"

@@ -168,6 +168,10 @@ def _paper_parser(sub) -> None:
                    help="add a fourth run, ndo_absmc_gmo: NDO + ABSMC with the generalised "
                         "momentum observer instead of the NDO (K_O = rate of the NDO's "
                         "slowest mode; not in the paper)")
+    p.add_argument("--controllers", default=None, metavar="NAMES",
+                   help="more controllers after the paper's three, comma-separated, or all: "
+                        f"{_controllers()} (each with its own default gains; the paper's "
+                        "table is unchanged, their rows below it)")
     p.add_argument("--plant", choices=("mujoco",), default=None,
                    help="run the arm in MuJoCo (the same URDF) instead of Pinocchio")
     _safety_arguments(p, track=False)
@@ -192,7 +196,7 @@ def _track_parser(sub) -> None:
     _plant_arguments(p)
     _trajectory_arguments(p)
     p.add_argument("--controller", default=None,
-                   help=f"controller(s), comma-separated: {_controllers()} "
+                   help=f"controller(s), comma-separated, or all: {_controllers()} "
                         "(default: ndo_absmc,absmc)")
     p.add_argument("--gains", default=None,
                    help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
@@ -229,7 +233,7 @@ def _montecarlo_parser(sub) -> None:
                    help="seed of trial 0 (trial i: seed + i), a whole number ≥ 0")
     _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
     p.add_argument("--controller", default="ndo_absmc,absmc",
-                   help=f"controllers, comma-separated: {_controllers()}")
+                   help=f"controllers, comma-separated, or all: {_controllers()}")
     p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: a LocalCluster here)")
     p.add_argument("--workers", type=_positive_int, default=2,

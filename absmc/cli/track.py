@@ -8,7 +8,7 @@ import warnings
 from pathlib import Path
 
 from absmc.cli.console import _end, _print_warnings, _safety_lines
-from absmc.cli.options import _default_out, _load, _plant_spec
+from absmc.cli.options import _controller_names, _default_out, _load, _plant_spec
 from absmc.cli.safety import _track_safety
 from absmc.cli.trajectory import _check_feasible, _trajectory
 from absmc.cli.viewer import _replay, _serve
@@ -71,8 +71,7 @@ def _track_scenario(args, robot):
     from absmc.sensors import Sensor
     from absmc.track import TrackScenario
 
-    controllers = (("ndo_absmc", "absmc") if args.controller is None
-                   else tuple(c.strip() for c in args.controller.split(",")))
+    controllers = _controller_names(args.controller, ("ndo_absmc", "absmc"))
     gains = Gains.for_robot(robot)
     if args.gains:
         gains = Gains.parse(args.gains, gains)

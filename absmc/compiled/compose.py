@@ -50,12 +50,16 @@ class CompiledLaw(NamedTuple):
         return state
 
     def reset(self, state: Buffers) -> None:
-        """Zero every row but the gains', and the matrices (scalars stay: configuration)."""
+        """Zero every row but the gains', the matrices and the scalars.
+
+        The controller sets its configuration scalars again after (``_configure``).
+        """
         keep = set(self.gain_rows.values())
         for row in range(self.rows):
             if row not in keep:
                 state.w[row] = 0.0
         state.m[...] = 0.0
+        state.s[...] = 0.0
 
 
 class ComposedState:

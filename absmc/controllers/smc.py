@@ -14,24 +14,31 @@ from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 
 # Rows (ROWS, nv): the gains, s, then scratch: the acceleration command u, M u, C q̇, this
-# step's s before it is committed. No matrices, no scalars.
-C1, K1, GAMMA, DELTA, S, U, MU, NLE, S_NEW = range(9)
-ROWS, MATS, SIZE = S_NEW + 1, 0, 0
+# step's s before it is committed. No matrices. Scalars: sat(s/ρ) (1) or sgn(s) (0).
+C1, K1, GAMMA, DELTA, RHO, S, U, MU, NLE, S_NEW = range(10)
+ROWS, MATS = S_NEW + 1, 0
+SAT = 0
+SIZE = SAT + 1
 #: The row of each gain of :class:`absmc.Gains` the law uses.
-GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA}
+GAIN_ROWS = {"c1": C1, "k1": K1, "gamma": GAMMA, "delta": DELTA, "rho": RHO}
 
 
 @pieces.piece
 def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
-    """τ = M (q̈_d − λ ż1 − K sgn s) + C q̇ + G (− d̂ with an observer) into τ_new; 1 if finite."""
+    """τ = M (q̈_d − λ ż1 − K σ(s)) + C q̇ + G (− d̂ with an observer) into τ_new; 1 if finite.
+
+    σ(s) = sgn(s), or sat(s/ρ) with the scalar SAT (``smc_boundary``).
+    """
     n = w.shape[1]
     M = fm[M_SYM]
     parent = fw[PARENT].view(np.int64)
     z1, dz1, s_new, u = fw[Z1], fw[DZ1], w[S_NEW], w[U]
+    sat = s[SAT] != 0.0
     for i in range(n):
         lam = w[C1, i] + w[K1, i]
         s_new[i] = dz1[i] + lam * z1[i]
-        u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * np.sign(s_new[i])
+        sigma = min(max(s_new[i] / w[RHO, i], -1.0), 1.0) if sat else np.sign(s_new[i])
+        u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * sigma
     nle, mu, tau = w[NLE], w[MU], fw[TAU_NEW]
     _tree_matvec(C, parent, v, nle, False)
     _tree_matvec(M, parent, u, mu, False)
