@@ -15,6 +15,7 @@ import numpy as np
 
 from absmc.compiled import pieces
 from absmc.compiled.layout import (
+    D_OBS,
     DZ1,
     F_MATS,
     F_ROWS,
@@ -22,6 +23,7 @@ from absmc.compiled.layout import (
     FS_HAS_PREV,
     FS_HAS_TAU,
     FS_NQ,
+    FS_OBSERVED,
     FS_SIZE,
     FS_VECTOR_SPACE,
     M_SYM,
@@ -32,7 +34,7 @@ from absmc.compiled.layout import (
     TAU_PREV,
     Z1,
 )
-from absmc.compiled.linalg import JIT, _symmetrise_upper
+from absmc.compiled.linalg import JIT, _symmetrise_upper, _tree_matvec
 
 #: Status codes of a period: done; an input of the wrong size or not finite; a result that
 #: is not finite; a given applied torque that is not finite (all but the first leave the
@@ -85,6 +87,27 @@ def commit(q, v, q_d, v_d, a_d, M, C, G, fw, fm, fs, w, m, s):
         fw[TAU, i] = fw[TAU_NEW, i]
     fs[FS_HAS_TAU] = 1.0
     return OK
+
+
+@nb.njit(**JIT)
+def model_torque(u, v, C, G, fw, fm, fs, mu, nle):
+    """τ_new = M u + C q̇ + G (− d̂ when observed) for a law's command u; whether it is finite.
+
+    The torque of every law that multiplies an acceleration command by the model (§4, §12);
+    ``mu`` and ``nle`` are the law's scratch rows for M u and C q̇ (on the tree's pattern).
+    """
+    parent = fw[PARENT].view(np.int64)
+    _tree_matvec(C, parent, v, nle, False)
+    _tree_matvec(fm[M_SYM], parent, u, mu, False)
+    observed = fs[FS_OBSERVED] != 0.0
+    tau = fw[TAU_NEW]
+    ok = True
+    for i in range(tau.shape[0]):
+        tau[i] = mu[i] + (nle[i] + G[i])
+        if observed:
+            tau[i] = tau[i] - fw[D_OBS, i]
+        ok = ok and math.isfinite(tau[i])
+    return ok
 
 
 def _start_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):

@@ -14,16 +14,13 @@ Reference:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
-
 from absmc.compiled import pieces
 from absmc.compiled.compose import CompiledLaw
-from absmc.compiled.layout import D_OBS, DZ1, FS_OBSERVED, M_SYM, PARENT, TAU_NEW, Z1
-from absmc.compiled.linalg import _tree_matvec
+from absmc.compiled.frame import model_torque
+from absmc.compiled.layout import DZ1, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
@@ -61,21 +58,10 @@ ROWS, MATS, SIZE = NLE + 1, 0, 0
 @pieces.piece
 def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
     """τ = M (q̈_d − K_d ż1 − K_p z1) + C q̇ + G (− d̂ with an observer) into τ_new; 1 if finite."""
-    n = w.shape[1]
-    parent = fw[PARENT].view(np.int64)
-    u, mu, nle, tau = w[U], w[MU], w[NLE], fw[TAU_NEW]
-    for i in range(n):
+    u = w[U]
+    for i in range(w.shape[1]):
         u[i] = a_d[i] - w[KD, i] * fw[DZ1, i] - w[KP, i] * fw[Z1, i]
-    _tree_matvec(fm[M_SYM], parent, u, mu, False)
-    _tree_matvec(C, parent, v, nle, False)
-    observed = fs[FS_OBSERVED] != 0.0
-    ok = True
-    for i in range(n):
-        tau[i] = mu[i] + (nle[i] + G[i])
-        if observed:
-            tau[i] = tau[i] - fw[D_OBS, i]
-        ok = ok and math.isfinite(tau[i])
-    return 1 if ok else 0
+    return 1 if model_torque(u, v, C, G, fw, fm, fs, w[MU], w[NLE]) else 0
 
 
 def _law_raw(f, o, q, v, q_d, v_d, a_d, M, C, G, nq, nv):

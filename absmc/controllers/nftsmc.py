@@ -49,7 +49,6 @@ References:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -57,8 +56,8 @@ import numpy as np
 
 from absmc.compiled import pieces
 from absmc.compiled.compose import CompiledLaw
-from absmc.compiled.layout import D_OBS, DZ1, FS_OBSERVED, M_SYM, PARENT, TAU_NEW, Z1
-from absmc.compiled.linalg import _tree_matvec
+from absmc.compiled.frame import model_torque
+from absmc.compiled.layout import DZ1, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.errors import GainsError
@@ -152,7 +151,6 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
     are 0 (every power is positive, module docstring).
     """
     n = w.shape[1]
-    parent = fw[PARENT].view(np.int64)
     z1, dz1, u, s_new = fw[Z1], fw[DZ1], w[U], w[S_NEW]
     for i in range(n):
         alpha, beta, p1, p2 = w[ALPHA, i], w[BETA, i], w[PW1, i], w[PW2, i]
@@ -167,17 +165,7 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
         sat = min(max(si / w[PHI, i], -1.0), 1.0)
         eq = b_2mp2 * sv * (1.0 + alpha * p1 * a_p1m1) / (beta * p2)
         u[i] = a_d[i] - eq - w[KLIN, i] * si - w[KSW, i] * sat
-    nle, mu, tau = w[NLE], w[MU], fw[TAU_NEW]
-    _tree_matvec(C, parent, v, nle, False)
-    _tree_matvec(fm[M_SYM], parent, u, mu, False)
-    observed = fs[FS_OBSERVED] != 0.0
-    ok = True
-    for i in range(n):
-        tau[i] = mu[i] + (nle[i] + G[i])
-        if observed:
-            tau[i] = tau[i] - fw[D_OBS, i]
-        ok = ok and math.isfinite(tau[i])
-    return 1 if ok else 0
+    return 1 if model_torque(u, v, C, G, fw, fm, fs, w[MU], w[NLE]) else 0
 
 
 @pieces.piece

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from absmc.compiled import pieces
 from absmc.compiled.compose import CompiledLaw
-from absmc.compiled.layout import D_OBS, DZ1, FS_OBSERVED, M_SYM, PARENT, TAU_NEW, Z1
-from absmc.compiled.linalg import _tree_matvec
+from absmc.compiled.frame import model_torque
+from absmc.compiled.layout import DZ1, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 
@@ -30,8 +28,6 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
     σ(s) = sgn(s), or sat(s/ρ) with the scalar SAT (``smc_boundary``).
     """
     n = w.shape[1]
-    M = fm[M_SYM]
-    parent = fw[PARENT].view(np.int64)
     z1, dz1, s_new, u = fw[Z1], fw[DZ1], w[S_NEW], w[U]
     sat = s[SAT] != 0.0
     for i in range(n):
@@ -39,17 +35,7 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
         s_new[i] = dz1[i] + lam * z1[i]
         sigma = min(max(s_new[i] / w[RHO, i], -1.0), 1.0) if sat else np.sign(s_new[i])
         u[i] = a_d[i] - lam * dz1[i] - w[DELTA, i] * w[GAMMA, i] * sigma
-    nle, mu, tau = w[NLE], w[MU], fw[TAU_NEW]
-    _tree_matvec(C, parent, v, nle, False)
-    _tree_matvec(M, parent, u, mu, False)
-    observed = fs[FS_OBSERVED] != 0.0
-    ok = True
-    for i in range(n):
-        tau[i] = mu[i] + (nle[i] + G[i])
-        if observed:
-            tau[i] = tau[i] - fw[D_OBS, i]
-        ok = ok and math.isfinite(tau[i])
-    return 1 if ok else 0
+    return 1 if model_torque(u, v, C, G, fw, fm, fs, w[MU], w[NLE]) else 0
 
 
 @pieces.piece

@@ -43,8 +43,8 @@ import numpy as np
 
 from absmc.compiled import pieces
 from absmc.compiled.compose import CompiledLaw
-from absmc.compiled.layout import D_OBS, DZ1, FS_DT, FS_OBSERVED, M_SYM, PARENT, TAU_NEW, Z1
-from absmc.compiled.linalg import _tree_matvec
+from absmc.compiled.frame import model_torque
+from absmc.compiled.layout import DZ1, FS_DT, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
@@ -95,7 +95,6 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
     w_{k+1} are finite (then :func:`law_commit` commits s and w).
     """
     n = w.shape[1]
-    parent = fw[PARENT].view(np.int64)
     z1, dz1, u, s_new, w_new = fw[Z1], fw[DZ1], w[U], w[S_NEW], w[W_NEW]
     dt = fs[FS_DT]
     for i in range(n):
@@ -106,17 +105,7 @@ def law(q, v, q_d, v_d, a_d, M_pin, C, G, fw, fm, fs, w, m, s):
         nu = -w[K1, i] * math.sqrt(abs(si)) * sg - w[K3, i] * si + w[W, i]
         u[i] = a_d[i] - lam * dz1[i] + nu
         w_new[i] = w[W, i] - dt * w[K2, i] * sg
-    nle, mu, tau = w[NLE], w[MU], fw[TAU_NEW]
-    _tree_matvec(C, parent, v, nle, False)
-    _tree_matvec(fm[M_SYM], parent, u, mu, False)
-    observed = fs[FS_OBSERVED] != 0.0
-    ok = True
-    for i in range(n):
-        tau[i] = mu[i] + (nle[i] + G[i])
-        if observed:
-            tau[i] = tau[i] - fw[D_OBS, i]
-        ok = ok and math.isfinite(tau[i]) and math.isfinite(w_new[i])
-    return 1 if ok else 0
+    return 1 if model_torque(u, v, C, G, fw, fm, fs, w[MU], w[NLE]) else 0
 
 
 @pieces.piece
