@@ -17,6 +17,12 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+// Pinocchio's joint-torque regressor visits each joint with seven arguments; boost::fusion's
+// invoke takes six by default (Pinocchio's own build raises the limit the same way).
+#define BOOST_FUSION_INVOKE_MAX_ARITY 10
+#define BOOST_FUSION_INVOKE_PROCEDURE_MAX_ARITY 10
+#define BOOST_FUSION_INVOKE_FUNCTION_OBJECT_MAX_ARITY 10
+
 #if __has_include(<pinocchio/multibody.hpp>)
 #include <pinocchio/multibody.hpp>  // Pinocchio 4
 #else
@@ -26,6 +32,7 @@
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
 #include <algorithm>
@@ -113,10 +120,12 @@ using StageFn = std::int64_t (*)(double* const*, double* const*, const double*, 
 // The stages, in the order a period runs them, by the names Python gives them
 // (absmc/compiled/pieces.py STAGES): start, law and commit are required.
 enum Stage {
-  START, GUARD, ESTIMATE, LAW, LAW_COMMIT, OBSERVER_COMMIT, COMMIT, SHAPE, HEDGE, N_STAGES
+  START, GUARD, PREPARE, ESTIMATE, LAW, LAW_COMMIT, OBSERVER_COMMIT, COMMIT, SHAPE, HEDGE,
+  N_STAGES
 };
 constexpr std::pair<const char*, Stage> STAGE_NAMES[] = {
-    {"start", START}, {"guard", GUARD}, {"estimate", ESTIMATE}, {"law", LAW},
+    {"start", START}, {"guard", GUARD}, {"prepare", PREPARE}, {"estimate", ESTIMATE},
+    {"law", LAW},
     {"law_commit", LAW_COMMIT}, {"observer_commit", OBSERVER_COMMIT}, {"commit", COMMIT},
     {"shape", SHAPE}, {"hedge", HEDGE}};
 static_assert(sizeof(STAGE_NAMES) / sizeof(STAGE_NAMES[0]) == N_STAGES, "a name per stage");
@@ -382,6 +391,11 @@ struct StepObject {
   double* frame[3];         // the frame's buffers
   double* own[N_STAGES][3];  // each stage's owner's buffers
   std::vector<Py_buffer>* views;  // every buffer taken, held for the Step's lifetime
+  // The Slotine–Li regressor Y(q, q̇, q̇_r, q̈_r) after ``prepare``, when a law asks for it:
+  // q̇_r and q̈_r read from ``v_r`` and ``a_r`` (nv each), Y (nv × 10 bodies, column-major)
+  // written to ``y`` (docs/design.md §12.9); zero, plus and minus: its three velocities.
+  double *v_r, *a_r, *y;
+  Eigen::VectorXd *zero, *plus, *minus;
 };
 
 void step_dealloc(StepObject* self) {
@@ -390,6 +404,9 @@ void step_dealloc(StepObject* self) {
   }
   delete self->views;
   delete self->data;
+  delete self->zero;
+  delete self->plus;
+  delete self->minus;
   Py_XDECREF(self->owner);
   Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
 }
@@ -461,17 +478,57 @@ bool take_stages(StepObject* self, PyObject* stages) {
   return true;
 }
 
-// Step(model, vector_space, z1, frame, stages, nonfinite): ``z1`` the frame's z1 row (nv
+// The regressor's buffers (v_r, a_r, y) of ``buffers``: nv, nv and nv × 10 (njoints − 1)
+// values; false with a Python error set otherwise.
+bool take_regressor(StepObject* self, const Model& model, PyObject* buffers) {
+  double* taken[3];
+  if (!take_three(self, buffers, taken, "the regressor's buffers")) return false;
+  const Py_ssize_t nv = model.nv, sizes[3] = {nv, nv, nv * 10 * (model.njoints - 1)};
+  for (int k = 0; k < 3; ++k) {
+    const Py_buffer& view = (*self->views)[self->views->size() - 3 + k];
+    if (view.len != sizes[k] * 8) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.Step: regressor buffer %d must hold %zd "
+                   "values", k, sizes[k]);
+      return false;
+    }
+  }
+  self->v_r = taken[0];
+  self->a_r = taken[1];
+  self->y = taken[2];
+  self->zero = new Eigen::VectorXd(Eigen::VectorXd::Zero(nv));
+  self->plus = new Eigen::VectorXd(Eigen::VectorXd::Zero(nv));
+  self->minus = new Eigen::VectorXd(Eigen::VectorXd::Zero(nv));
+  return true;
+}
+
+// Y(q, q̇, q̇_r, q̈_r) θ = M q̈_r + C(q, q̇) q̇_r + G with C of Christoffel symbols, from Pinocchio's
+// RNEA regressor Y_R(q, v, a) θ = M a + C(q, v) v + G: C(q, v) w is symmetric bilinear in
+// (v, w), so C(q, q̇) q̇_r = ¼ [Y_R(q, q̇ + q̇_r, 0) − Y_R(q, q̇ − q̇_r, 0)] θ (docs/design.md §12.9).
+void slotine_li_regressor(StepObject* self, const Model& m, Data& d,
+                          const Eigen::Map<const Eigen::VectorXd>& qm,
+                          const Eigen::Map<const Eigen::VectorXd>& vm) {
+  const Eigen::Index nv = m.nv;
+  const Eigen::Map<const Eigen::VectorXd> v_r(self->v_r, nv), a_r(self->a_r, nv);
+  Eigen::Map<Eigen::MatrixXd> Y(self->y, nv, 10 * (m.njoints - 1));
+  const Eigen::VectorXd& zero = *self->zero;
+  *self->plus = vm + v_r;
+  *self->minus = vm - v_r;
+  Y = pin::computeJointTorqueRegressor(m, d, qm, zero, a_r);
+  Y += 0.25 * pin::computeJointTorqueRegressor(m, d, qm, *self->plus, zero);
+  Y -= 0.25 * pin::computeJointTorqueRegressor(m, d, qm, *self->minus, zero);
+}
+
+// Step(model, vector_space, z1, frame, stages, nonfinite[, regressor]): ``z1`` the frame's z1 row (nv
 // values, written here when q is not in a vector space); ``frame`` the frame's three
 // buffers; ``stages`` {name: (C address, the owner's three buffers)}; ``nonfinite`` the status
 // of a period whose estimate or law is not finite. Buffer sizes are the Python owner's to check
 // (absmc.compiled.compose.ComposedState.check_sizes).
 int step_init(StepObject* self, PyObject* args, PyObject*) {
-  PyObject *model_o, *z1_o, *frame_o, *stages_o;
+  PyObject *model_o, *z1_o, *frame_o, *stages_o, *regressor_o = Py_None;
   int vector_space;
   long long nonfinite;
-  if (!PyArg_ParseTuple(args, "O!pOOO!L", &ModelType, &model_o, &vector_space, &z1_o, &frame_o,
-                        &PyDict_Type, &stages_o, &nonfinite))
+  if (!PyArg_ParseTuple(args, "O!pOOO!L|O", &ModelType, &model_o, &vector_space, &z1_o,
+                        &frame_o, &PyDict_Type, &stages_o, &nonfinite, &regressor_o))
     return -1;
   auto* owner = reinterpret_cast<ModelObject*>(model_o);
   if (!ready(owner)) return -1;
@@ -492,6 +549,7 @@ int step_init(StepObject* self, PyObject* args, PyObject*) {
   self->z1 = static_cast<double*>(z1.buf);
   if (!take_three(self, frame_o, self->frame, "the frame") || !take_stages(self, stages_o))
     return -1;
+  if (regressor_o != Py_None && !take_regressor(self, *owner->model, regressor_o)) return -1;
   Py_INCREF(model_o);
   self->owner = owner;
   self->data = new Data(*owner->model);
@@ -503,8 +561,9 @@ int step_init(StepObject* self, PyObject* args, PyObject*) {
 // One control period of a Step at (q, q̇) against (q_d, q̇_d, q̈_d), every pointer to a vector
 // of the model's size: q ⊖ q_d when q is not in a vector space, Pinocchio's three passes,
 // then the stages (absmc/compiled/compose.py run_stages runs the same sequence from Python):
-// start (a status other than 0 ends the period); guard (its fault torque ends it); estimate
-// and law, nothing committed unless both are finite; the commits; shape; hedge.
+// start (a status other than 0 ends the period); guard (its fault torque ends it); prepare
+// and the regressor a law asks for; estimate and law, nothing committed unless both are
+// finite; the commits; shape; hedge.
 std::int64_t step_compute(StepObject* self, const double* q, const double* v, const double* q_d,
                           const double* v_d, const double* a_d) {
   const Model& m = *self->owner->model;
@@ -526,6 +585,8 @@ std::int64_t step_compute(StepObject* self, const double* q, const double* v, co
   const std::int64_t status = run(START);
   if (status != 0) return status;
   if (self->stage[GUARD] != nullptr && run(GUARD) != 0) return 0;
+  if (self->stage[PREPARE] != nullptr) run(PREPARE);
+  if (self->y != nullptr) slotine_li_regressor(self, m, d, qm, vm);
   bool ok = self->stage[ESTIMATE] == nullptr || run(ESTIMATE) != 0;
   ok = run(LAW) != 0 && ok;
   if (!ok) return self->nonfinite;

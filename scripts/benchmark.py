@@ -166,7 +166,11 @@ def _bindings_controller(robot, gains):
 
 
 def bench_robot(name: str, rounds: int) -> dict:
-    """Every number of the benchmark for one robot."""
+    """Every number of the benchmark for one robot.
+
+    ``b_<controller>_over_a``: its step against the Pinocchio calls it needs, (a) (the three
+    passes), with the three regressor passes for ``slotine_li``.
+    """
     robot, gains, reference, sample = _case(name)
     q, v = sample[0], sample[1]
     m, d = robot.model, robot.data
@@ -181,10 +185,19 @@ def bench_robot(name: str, rounds: int) -> dict:
     out["a_pinocchio_us"] = timed(pinocchio_calls, rounds)
     out["aba_us"] = timed(lambda: pin.aba(m, d, q, v, tau), rounds)
     out["compiled"] = robot.native_model() is not None
+    zero = np.zeros(robot.nv)
+
+    def with_regressor():  # what slotine_li needs besides: three regressor passes (§12.9)
+        pinocchio_calls()
+        for w, a in ((zero, v), (2 * v, zero), (zero, zero)):
+            pin.computeJointTorqueRegressor(m, d, q, w, a)
+
+    needs = {"slotine_li": with_regressor}
     for ctrl_name in absmc.CONTROLLERS:
         ctrl = absmc.make_controller(ctrl_name, robot, gains)
         ctrl.reset(q, v)
-        t, ratio = paired(pinocchio_calls, lambda c=ctrl: c(*sample), rounds)
+        t, ratio = paired(needs.get(ctrl_name, pinocchio_calls), lambda c=ctrl: c(*sample),
+                          rounds)
         out[f"b_{ctrl_name}_us"], out[f"b_{ctrl_name}_over_a"] = t, ratio
     out["safety_added_us"] = safety_cost(robot, gains, sample, rounds)
     bindings = _bindings_controller(robot, gains)

@@ -225,3 +225,16 @@ def agreement(name, x):
     x = np.asarray(x, dtype=float)
     size = np.nanmax(np.abs(x)) if x.size and not np.isnan(x).all() else 0.0
     return AGREEMENT[name] * max(1.0, float(size))
+
+
+def every_controller():
+    """pytest params of every registered controller: the paper's three in the fast suite,
+    the baselines marked slow (the fast suite checks each baseline in
+    tests/test_baselines.py, tests/test_sta_nft.py, tests/test_tde_adrc.py and
+    tests/test_composition.py)."""
+    import pytest
+
+    import absmc
+
+    return [name if name in ("smc", "absmc", "ndo_absmc")
+            else pytest.param(name, marks=pytest.mark.slow) for name in absmc.CONTROLLERS]

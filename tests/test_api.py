@@ -99,6 +99,6 @@ def test_controllers_registry():
     assert set(absmc.CONTROLLERS) == {"smc", "absmc", "ndo_absmc", "pd_gravity",
                                       "computed_torque", "computed_torque_mo",
                                       "computed_torque_ndo", "smc_boundary", "super_twisting",
-                                      "nftsmc", "tde", "adrc"}
+                                      "nftsmc", "tde", "adrc", "slotine_li"}
     for name, cls in absmc.CONTROLLERS.items():
         assert issubclass(cls, absmc.Controller) and cls.name == name

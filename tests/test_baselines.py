@@ -2,6 +2,7 @@
 converges with its default gains, and its gains are refused by name."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import reference_impl as ref
 
@@ -10,7 +11,7 @@ from absmc.errors import GainsError
 
 #: The baselines checked here (each helper-written pair has its own test file too).
 NAMES = ("pd_gravity", "computed_torque", "computed_torque_mo", "computed_torque_ndo",
-         "smc_boundary")
+         "smc_boundary", "slotine_li")
 
 
 def _reference(robot):
@@ -59,3 +60,41 @@ def test_the_computed_torque_rule_is_the_absmc_rules_error_dynamics(ur5):
 def test_baseline_gains_are_refused_by_name(cls, bad, match):
     with pytest.raises(GainsError, match=match):
         getattr(absmc.controllers, cls)(**bad)
+
+
+def test_the_slotine_li_regressor_is_the_model_at_the_reference_velocities(robot_copy):
+    """Y(q, q̇, q̇_r, q̈_r) θ = M q̈_r + C q̇_r + G; at q̇_r = q̇ it is RNEA(q, q̇, q̈_r)."""
+    robot = robot_copy("ur5")
+    ctrl = absmc.make_controller("slotine_li", robot)
+    rng = np.random.default_rng(4)
+    q, v = robot.q_home + rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+    v_r, a_r = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+    from absmc.compiled.step import _regressor
+
+    Y = np.zeros(ctrl.theta0.size * 6)
+    data = robot.model.createData()
+    _regressor(robot.model, data, v, a_r, Y)(q, v)  # q̇_r = q̇
+    np.testing.assert_allclose(Y.reshape(-1, 6).T @ ctrl.theta0,
+                               pin.rnea(robot.model, data, q, v, a_r), atol=1e-10)
+    # symmetric in (q̇, q̇_r): C(q, q̇) q̇_r = C(q, q̇_r) q̇ for Christoffel symbols
+    _regressor(robot.model, data, v_r, a_r, Y)(q, v)
+    first = Y.reshape(-1, 6).T @ ctrl.theta0
+    _regressor(robot.model, data, v, a_r, Y)(q, v_r)
+    np.testing.assert_allclose(Y.reshape(-1, 6).T @ ctrl.theta0, first, atol=1e-10)
+
+
+def test_slotine_li_reports_its_parameter_estimate(robot_copy):
+    plant = robot_copy("ur5").with_payload(2.0)
+    ctrl = absmc.make_controller("slotine_li", robot_copy("ur5"))
+    assert ctrl.path.name == "native"
+    np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta0)  # the model's, before a run
+    absmc.simulate(ctrl, _reference(plant), duration=1.0,
+                   plant=absmc.plants.PinocchioPlant(plant, 1e-3))
+    assert np.all(np.isfinite(ctrl.theta_hat)) and np.any(ctrl.theta_hat != ctrl.theta0)
+
+
+def test_slotine_li_gains_are_refused_by_name():
+    with pytest.raises(GainsError, match="gain gamma_theta must be one number"):
+        absmc.controllers.SlotineLiGains(gamma_theta=(1.0, 2.0))
+    with pytest.raises(GainsError, match=r"gain kd = -2.0 must be > 0 \(damping K_D"):
+        absmc.controllers.SlotineLiGains(kd=-2.0)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import reference_impl as ref
 
 import absmc
 
@@ -77,7 +78,7 @@ def test_smc_law_matches_spec():
 TRACKING_BOUND = {"pd_gravity": 1.2e-2}
 
 
-@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("name", ref.every_controller())
 def test_closed_loop_tracks_without_disturbance(name):
     robot = absmc.load_robot("paper")
     ctrl = absmc.make_controller(name, robot)

@@ -136,7 +136,7 @@ def _assert_same(compiled, bindings):
                                    err_msg=field)
 
 
-@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("name", ref.every_controller())
 @pytest.mark.parametrize("robot_name", ["paper", "ur5", "double_pendulum_continuous"])
 def test_both_paths_compute_the_same_run(name, robot_name, monkeypatch, robot_copy):
     _assert_same(*_runs(monkeypatch, robot_copy, name, robot_name, "paper", duration=1.0,

@@ -45,7 +45,7 @@ def test_ten_second_paper_run_matches_the_plain_version():
                         **_paper_kw(10.0)))
 
 
-@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("name", ref.every_controller())
 def test_paper_run_matches_the_plain_version_for_every_controller(name):
     robot = absmc.load_robot("paper")
     _assert_same(*_both(name, robot, absmc.Gains.paper(), absmc.paper_reference(),
@@ -60,7 +60,7 @@ def _ur5_case(robot_copy):
     return robot, absmc.Gains(eta=eta), reference
 
 
-@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("name", ref.every_controller())
 def test_ur5_run_matches_the_plain_version(name, robot_copy):
     if name in ref.DIVERGING:
         pytest.skip(f"{name}: rounding grows in this disturbed run (reference_impl.DIVERGING)")
@@ -70,7 +70,7 @@ def test_ur5_run_matches_the_plain_version(name, robot_copy):
     _assert_same(lib, plain, ctrl)
 
 
-@pytest.mark.parametrize("name", list(absmc.CONTROLLERS))
+@pytest.mark.parametrize("name", ref.every_controller())
 def test_continuous_joints_match_the_plain_version(name, robot_copy):
     robot = robot_copy("double_pendulum_continuous")
     assert (robot.nq, robot.nv) == (4, 2) and not robot.is_vector_space

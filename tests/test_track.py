@@ -52,7 +52,8 @@ def test_short_track_on_every_fixed_base_arm(name, robot_copy):
 #: SMC and ABSMC have no observer and lose Tiago's arm to the track disturbance at its
 #: effort limits (so do NFTSMC, which diverges there, and TDE); PD + gravity has no
 #: feedforward and lags the sinusoid on the light hands; linear ADRC's diagonal b0
-#: (docs/design.md §12.8) mismatches strongly coupled arms.
+#: (docs/design.md §12.8) mismatches strongly coupled arms; Slotine–Li's untuned adaptation
+#: gain (§12.9) drifts its estimate.
 _TIAGOS = {"tiago", "tiago_dual", "tiago_no_hand", "tiago_pro"}
 _HANDS = {"alex_nub_hands", "alex_psyonic_hands", "alex_sake_hands"}
 SHORT_TRACK_SHORTFALLS: dict[str, set[str]] = {
@@ -60,6 +61,8 @@ SHORT_TRACK_SHORTFALLS: dict[str, set[str]] = {
     "computed_torque": {"tiago_dual"}, "nftsmc": {"tiago"}, "tde": {"tiago"},
     "adrc": _HANDS | _TIAGOS | {"allegro_left_hand", "allegro_right_hand", "kinova",
                                 "ur3_gripper", "ur3_limited", "xarm7"},
+    "slotine_li": _HANDS | {"panda_collision", "tiago_no_hand", "tiago_pro", "ur3_gripper",
+                            "ur3_limited"},
 }
 
 

@@ -190,7 +190,8 @@ def step(native, vector_space: bool, state):
     from absmc.compiled.compose import NONFINITE
 
     stages = {name: (piece.address, own.args) for name, (piece, own) in state.stages().items()}
-    return _native.Step(native, vector_space, state.frame.z1, state.frame.args, stages, NONFINITE)
+    return _native.Step(native, vector_space, state.frame.z1, state.frame.args, stages, NONFINITE,
+                        state.regressor_buffers())
 
 
 def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):

@@ -33,6 +33,10 @@ class CompiledLaw(NamedTuple):
         gain_rows: The row of each per-joint gain, by the name of :class:`absmc.Gains`'
             field.
         named: Rows the controller shows by name (``"s"``, ``"D_hat"``, ``"xi"``).
+        regressor: For a law that needs the Slotine–Li regressor Y(q, q̇, q̇_r, q̈_r)
+            (docs/design.md §12.9): ``regressor(state) -> (v_r, a_r, Y)``, the views of its
+            buffers its ``prepare`` stage writes q̇_r, q̈_r into and Y is written to (nv,
+            nv, nv × 10 bodies, column-major); ``None`` otherwise.
     """
 
     stages: Mapping
@@ -41,10 +45,12 @@ class CompiledLaw(NamedTuple):
     size: int
     gain_rows: Mapping[str, int]
     named: Mapping[str, int]
+    regressor: Callable | None = None
 
-    def state(self, gains: Mapping[str, np.ndarray], nv: int) -> Buffers:
-        """Its buffers for nv joints, gains in their rows, the rest zero."""
-        state = Buffers(nv, self.rows, self.mats, self.size)
+    def state(self, gains: Mapping[str, np.ndarray], nv: int, mats: int | None = None
+              ) -> Buffers:
+        """Its buffers for nv joints (``mats`` matrices when it depends on the robot)."""
+        state = Buffers(nv, self.rows, self.mats if mats is None else mats, self.size)
         for name, row in self.gain_rows.items():
             state.w[row] = gains[name]
         return state
@@ -78,6 +84,7 @@ class ComposedState:
                  safety_stages: Mapping, *, hedge: bool):
         self.frame, self.law, self.law_state, self.safety = frame, law, law_state, safety
         self._safety_stages = safety_stages
+        self._law_mats = law_state.m.shape[0]
         self.observer: Buffers | None = None
         self._observer_stages: Mapping = {}
         self._hedge = hedge and "hedge" in law.stages
@@ -107,10 +114,15 @@ class ComposedState:
     def check_sizes(self) -> None:
         """Raise ValueError unless every buffer has its layout's size (C++ writes in them)."""
         self.frame.check()
-        self.law_state.check_sizes("law", self.law.rows, self.law.mats, self.law.size)
+        self.law_state.check_sizes("law", self.law.rows, self._law_mats, self.law.size)
         self.safety.check()
         if self.observer is not None and hasattr(self.observer, "check"):
             self.observer.check()
+
+    def regressor_buffers(self) -> tuple | None:
+        """(q̇_r, q̈_r, Y) views when the law needs the regressor (:class:`CompiledLaw`)."""
+        law = self.law
+        return None if law.regressor is None else law.regressor(self.law_state)
 
     def row(self, name: str) -> np.ndarray | None:
         """The law's row of this name (a view), or ``None`` when the law has none."""
@@ -127,18 +139,20 @@ class ComposedState:
 
 
 def run_stages(stages: Mapping[str, tuple[Callable, tuple]], frame_args: tuple,
-               undo: Callable | None = None) -> Callable:
+               undo: Callable | None = None, regressor: Callable | None = None) -> Callable:
     """``run(q, v, q_d, v_d, a_d, M, C, G) -> status``: the stages of one period, in Python.
 
     The sequence of absmc._native's ``step_compute``: ``start``; ``guard`` (its fault
-    torque ends the period); ``estimate`` and ``law``; nothing committed unless both are
-    finite; the commits; ``shape``, ``hedge``.
+    torque ends the period); ``prepare`` and the regressor; ``estimate`` and ``law``;
+    nothing committed unless both are finite; the commits; ``shape``, ``hedge``.
 
     Args:
         stages: {stage: (entry point, own buffers)} (:meth:`ComposedState.stages`).
         frame_args: The frame's (w, m, s).
         undo: Called when the estimate or the law is not finite (an observer that runs in
             Python restores its state), or ``None``.
+        regressor: ``regressor(q, v)`` writes the law's regressor after ``prepare``, or
+            ``None``.
     """
     def call(name, q, v, q_d, v_d, a_d, M, C, G):
         entry, own = stages[name]
@@ -152,6 +166,10 @@ def run_stages(stages: Mapping[str, tuple[Callable, tuple]], frame_args: tuple,
             return status
         if "guard" in has and call("guard", q, v, q_d, v_d, a_d, M, C, G):
             return OK
+        if "prepare" in has:
+            call("prepare", q, v, q_d, v_d, a_d, M, C, G)
+        if regressor is not None:
+            regressor(q, v)
         ok = "estimate" not in has or call("estimate", q, v, q_d, v_d, a_d, M, C, G) != 0
         ok = call("law", q, v, q_d, v_d, a_d, M, C, G) != 0 and ok
         if not ok:

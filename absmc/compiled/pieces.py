@@ -1,8 +1,9 @@
 """The pieces a compiled control period is composed of, and how each is compiled (§8.1).
 
 A compiled period is a fixed sequence of stages (docs/design.md §8.1): the frame's
-``start`` (input checks, z1, ż1, the symmetric M), the safety layer's ``guard``, the
-observer's ``estimate``, the law's ``law``, the commits (``law_commit``,
+``start`` (input checks, z1, ż1, the symmetric M), the safety layer's ``guard``, a law's
+``prepare`` (what it asks Pinocchio for: the regressor's velocities), the observer's
+``estimate``, the law's ``law``, the commits (``law_commit``,
 ``observer_commit``, the frame's ``commit``), the safety layer's ``shape`` and the law's
 ``hedge``. Each stage is a :class:`Piece`: one numba kernel with the one array signature
 :data:`ARRAY_SIG` that every piece has, and its raw-pointer twin with the one C signature
@@ -55,8 +56,8 @@ RAW_SIG = nb.int64(nb.types.CPointer(_ptr), nb.types.CPointer(_ptr), _ptr, _ptr,
                    _ptr, _ptr, _ptr, _ptr, nb.int64, nb.int64)
 
 #: The stages of a period, in the order they run (docs/design.md §8.1).
-STAGES = ("start", "guard", "estimate", "law", "law_commit", "observer_commit", "commit",
-          "shape", "hedge")
+STAGES = ("start", "guard", "prepare", "estimate", "law", "law_commit", "observer_commit",
+          "commit", "shape", "hedge")
 
 
 def piece(fn):

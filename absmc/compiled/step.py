@@ -133,7 +133,9 @@ def _bindings_step(robot: Robot, state: ComposedState, python_observer) -> Calla
     if python_observer is not None:
         estimate, undo = python_observer
         stages["estimate"] = (estimate, ())
-    stages_run = run_stages(stages, state.frame.args, undo)
+    buffers = state.regressor_buffers()
+    stages_run = run_stages(stages, state.frame.args, undo,
+                            None if buffers is None else _regressor(m, data, *buffers))
     z1 = state.frame.z1
     crba, coriolis, gravity = pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity
     vector_space, difference = robot.is_vector_space, pin.difference
@@ -152,6 +154,23 @@ def _bindings_step(robot: Robot, state: ComposedState, python_observer) -> Calla
         except (AttributeError, TypeError, ValueError):  # not float64 vectors (or not
             return -1  # arrays), or sizes Pinocchio refuses
     return step
+
+
+def _regressor(model: pin.Model, data: pin.Data, v_r, a_r, Y) -> Callable:
+    """``regressor(q, v)``: Y(q, q̇, q̇_r, q̈_r) into ``Y`` from Pinocchio's bindings.
+
+    The arithmetic of ``slotine_li_regressor`` in ``_native.cpp`` (docs/design.md §12.9).
+    """
+    nv = model.nv
+    Y = Y.reshape(-1, nv)  # Yᵀ row by row: Y column-major
+    regress, zero = pin.computeJointTorqueRegressor, np.zeros(nv)
+
+    def regressor(q, v):
+        total = regress(model, data, q, zero, a_r).copy()
+        total += 0.25 * regress(model, data, q, v + v_r, zero)
+        total -= 0.25 * regress(model, data, q, v - v_r, zero)
+        Y[...] = total.T
+    return regressor
 
 
 def refused(status: int, robot: Robot, state: ComposedState, checked: Callable,

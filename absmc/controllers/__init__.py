@@ -21,11 +21,12 @@ from absmc.controllers.super_twisting import SuperTwisting, SuperTwistingGains
 from absmc.controllers.nftsmc import NFTSMC, NFTSMCGains
 from absmc.controllers.tde import TDE, TDEGains
 from absmc.controllers.adrc import ADRC, ADRCGains
+from absmc.controllers.slotine_li import SlotineLi, SlotineLiGains
 # isort: on
 
 __all__ = ["ABSMC", "ADRC", "CONTROLLERS", "NDOABSMC", "NFTSMC", "SMC", "TDE", "ADRCGains",
            "AdaptiveBacksteppingSMC", "CompiledController", "ComputedTorque",
            "ComputedTorqueGains", "ComputedTorqueMO", "ComputedTorqueMOGains", "ComputedTorqueNDO",
            "ComputedTorqueNDOGains", "Controller", "NFTSMCGains", "PDGravity", "PDGravityGains",
-           "SMCBoundary", "SuperTwisting", "SuperTwistingGains", "TDEGains", "controller_label",
-           "make_controller", "register"]
+           "SMCBoundary", "SlotineLi", "SlotineLiGains", "SuperTwisting", "SuperTwistingGains",
+           "TDEGains", "controller_label", "make_controller", "register"]

@@ -380,7 +380,7 @@ class CompiledController(Controller):
         if observer is not None:
             observer.reset(robot.nv)
         law = self._declared_law()
-        law_state = law.state(self._g, robot.nv)
+        law_state = law.state(self._g, robot.nv, self._law_mats())
         self._configure(law_state)
         frame = FrameState(self.dt, robot.nq, robot.nv, robot.is_vector_space,
                            parents=tree_parents(robot.model))
@@ -394,7 +394,11 @@ class CompiledController(Controller):
         self._run = None
 
     def _configure(self, law_state) -> None:
-        """Set the law's scalars (its configuration) in ``law_state.s``; none by default."""
+        """Set the law's configuration in ``law_state`` (after each reset); none by default."""
+
+    def _law_mats(self) -> int | None:
+        """The law's matrices on this robot when they depend on it; ``None``: its layout's."""
+        return None
 
     @classmethod
     def _declared_law(cls) -> CompiledLaw:
