@@ -232,7 +232,7 @@ def test_the_loop_refuses_buffers_it_would_write_past(robots):
     loop = mujoco_loop.CompiledPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
     assert loop.run(0, 10, False)[0] == 10  # as built, it runs
     buffers = loop.buffers
-    args = (ctrl._run.native_step, mujoco_private.loop_functions(), plant.model, plant.data,
+    args = (ctrl.native_step, mujoco_private.loop_functions(), plant.model, plant.data,
             mujoco_private.raw_pointers(plant.model, plant.data))
     sizes = (rows, 2, True, False, 0, 0)
     for name, bad, says in (("dof", np.array([0, 1, 2, 3, 4, 99]), "index maps"),  # past qvel

@@ -88,9 +88,10 @@ def compiled_run(path: StepPath, robot: Robot, state: ComposedState, checked: Ca
     """``run(q, v, q_d, v_d, a_d, tau_applied=None) -> τ`` (a copy) of a composed step.
 
     The stages of ``state`` (:meth:`ComposedState.stages`): on the native path in one call
-    into absmc._native's Step (``run.native_step``), else after Pinocchio's bindings from
-    Python (:func:`~absmc.compiled.compose.run_stages`), with ``python_observer`` (an
-    ``(estimate, undo)`` pair) as the estimate stage of an observer that runs in Python.
+    into absmc._native's Step (``run.native_step``; ``None`` on the others), else after
+    Pinocchio's bindings from Python (:func:`~absmc.compiled.compose.run_stages`), with
+    ``python_observer`` (an ``(estimate, undo)`` pair) as the estimate stage of an observer
+    that runs in Python.
 
     τ is left in ``state.tau`` and copied out. Inputs the compiled step refuses (not
     C-contiguous float64 vectors of the right sizes, or not finite) go through ``checked``,
@@ -118,8 +119,7 @@ def compiled_run(path: StepPath, robot: Robot, state: ComposedState, checked: Ca
                 return tau.copy()
             return run(*[np.ascontiguousarray(x) for x in inputs], tau_applied)
         return tau.copy()
-    if native is not None:
-        run.native_step = native  # for a compiled closed loop (absmc/plants/mujoco_loop.py)
+    run.native_step = native  # for a compiled closed loop (absmc/plants/mujoco_loop.py)
     return run
 
 

@@ -430,6 +430,15 @@ class CompiledController(Controller):
         """Which code runs a period: ``"native"``, ``"bindings"`` or ``"python"``, and why."""
         return self._path
 
+    @property
+    def native_step(self):
+        """The ``absmc._native.Step`` that runs a period on the native path since reset.
+
+        ``None`` before reset and on the other paths. A compiled closed loop
+        (docs/design.md §8.7) calls it in place of this controller.
+        """
+        return None if self._run is None else self._run.native_step
+
     def _reset_state(self) -> None:
         """Zero the compiled state and the observer's; build this run's step."""
         observer, state = self.observer, self.state

@@ -51,7 +51,7 @@ def why_not(plant: MujocoPlant, controller: Controller, sensed: bool) -> str:
         return "the controller is not one of absmc's compiled controllers"
     if type(controller).__call__ is not CompiledController.__call__:
         return f"{type(controller).__qualname__} overrides __call__"
-    if controller.path.name != NATIVE or getattr(controller._run, "native_step", None) is None:
+    if controller.path.name != NATIVE or controller.native_step is None:
         return f"the controller's step runs on the {controller.path} path"
     if sensed:
         return "a sensor model measures the state"
@@ -122,7 +122,7 @@ class CompiledPeriods:
         # and the controller's buffers and MuJoCo's, and reads the rest (copies if need be)
         self._buffers = {name: _input(name, array) for name, array in buffers.items()}
         self._loop = bridge._native.MujocoLoop(  # the buffers by name (LOOP_BUFFERS in C++)
-            controller._run.native_step, mujoco_private.loop_functions(), plant.model, data,
+            controller.native_step, mujoco_private.loop_functions(), plant.model, data,
             mujoco_private.raw_pointers(plant.model, data), self._buffers,
             (rows, plant.substeps, bool(feed_applied), bool(plant._limited), FS_APPLIED,
              SS_FAULT), float(plant.velocity_bound))
