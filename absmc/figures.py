@@ -10,6 +10,7 @@ import os
 import signal
 import threading
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -240,14 +241,12 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
 
     names = list(jobs)
     here, there = names[:(len(names) + 1) // 2], names[(len(names) + 1) // 2:]
-    # a stop signal during the fork would be raised in an at-fork hook, which Python
-    # ignores: the run would go on; blocked, it is raised below, where it stops the run
-    blocked = _block_stop_signals()
     child = None
     try:
-        child = _draw_forked([jobs[name] for name in there]) if there else None
-        _unblock(blocked)
-        blocked = None
+        # a stop signal while the process forks is held and raised once ``child`` is set
+        # (else the child, never killed, would write into a folder the run removes)
+        with _stop_signals_held():
+            child = _draw_forked([jobs[name] for name in there]) if there else None
         if child is None:
             here, there = names, []
         for name in here:
@@ -255,8 +254,6 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
         if child is not None:  # a stop signal while waiting kills it too (below): it must
             child.join(FORKED_TIMEOUT_S)  # not write into a folder the run is removing
     except BaseException:
-        if blocked is not None:
-            _unblock(blocked)
         if child is not None:
             child.kill()
             child.join()
@@ -275,22 +272,34 @@ def write_figures(jobs: dict[str, tuple[Path, Callable[[Path], object]]]) -> dic
 FORKED_TIMEOUT_S = 120.0
 
 
-#: The signals that stop an absmc command (absmc.cli): blocked while a process forks.
+#: The signals that stop an absmc command (absmc.cli): held while a process forks.
 _STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
                       if hasattr(signal, name))
 
 
-def _block_stop_signals():
-    """Block the stop signals in this thread; the mask before, or ``None`` where unsupported."""
-    if not hasattr(signal, "pthread_sigmask"):
-        return None
-    return signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+@contextmanager
+def _stop_signals_held():
+    """Record the stop signals in the block and raise the first one after it.
 
-
-def _unblock(mask) -> None:
-    """Restore the mask :func:`_block_stop_signals` returned (a pending signal is raised)."""
-    if mask is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    Blocking them in this thread is not enough: the kernel may deliver a signal to another
+    thread of the process (a BLAS thread, say), and Python then runs the handler in this
+    thread at any point of the block. Only the main thread can swap handlers; elsewhere
+    nothing is held.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {number: signal.signal(number, lambda n, _frame: held.append(n))
+                for number in _STOP_SIGNALS
+                if signal.getsignal(number) is not None}  # None: not Python's to restore
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        if held:
+            signal.raise_signal(held[0])
 
 
 def _draw_forked(jobs):
