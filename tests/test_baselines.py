@@ -4,7 +4,7 @@ converges with its default gains, and its gains are refused by name."""
 import numpy as np
 import pinocchio as pin
 import pytest
-import reference_impl as ref
+from baselines import assert_plain_numbers, sinusoid
 
 import absmc
 from absmc.errors import GainsError
@@ -14,31 +14,17 @@ NAMES = ("pd_gravity", "computed_torque", "computed_torque_mo", "computed_torque
          "smc_boundary", "slotine_li")
 
 
-def _reference(robot):
-    return absmc.SinusoidReference(np.full(robot.nv, 0.2), 0.35 * np.pi, center=robot.q_home)
-
 
 @pytest.mark.parametrize("name", NAMES)
 def test_a_baseline_has_its_plain_versions_numbers(name, robot_copy):
-    robot = robot_copy("ur5")
-    ctrl = absmc.make_controller(name, robot)
-    assert ctrl.path.name == "native"
-    kw = dict(duration=0.5, q0=robot.q_home + 0.05, substeps=1)
-    lib = absmc.simulate(ctrl, _reference(robot), **kw)
-    plain = ref.simulate(name, robot, ctrl.gains, _reference(robot), **kw)
-    for field in ("q", "v", "tau", "d_hat"):
-        if getattr(lib, field) is None or np.isnan(plain[field]).all():
-            continue
-        scale = max(1.0, np.abs(plain[field]).max())
-        np.testing.assert_allclose(getattr(lib, field), plain[field], rtol=0,
-                                   atol=1e-12 * scale, err_msg=field)
+    assert_plain_numbers(name, robot_copy("ur5"), ("q", "v", "tau", "d_hat"))
 
 
 @pytest.mark.parametrize("arm", ["paper", "ur5"])
 @pytest.mark.parametrize("name", NAMES)
 def test_a_baseline_converges_with_its_default_gains(name, arm, robot_copy):
     robot = robot_copy(arm)
-    res = absmc.simulate(absmc.make_controller(name, robot), _reference(robot), duration=3.0,
+    res = absmc.simulate(absmc.make_controller(name, robot), sinusoid(robot), duration=3.0,
                          q0=robot.q_home + 0.05)
     assert np.all(np.isfinite(res.tau))
     error = np.abs(res.z1)
@@ -88,7 +74,7 @@ def test_slotine_li_reports_its_parameter_estimate(robot_copy):
     ctrl = absmc.make_controller("slotine_li", robot_copy("ur5"))
     assert ctrl.path.name == "native"
     np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta0)  # the model's, before a run
-    absmc.simulate(ctrl, _reference(plant), duration=1.0,
+    absmc.simulate(ctrl, sinusoid(plant), duration=1.0,
                    plant=absmc.plants.PinocchioPlant(plant, 1e-3))
     assert np.all(np.isfinite(ctrl.theta_hat)) and np.any(ctrl.theta_hat != ctrl.theta0)
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-import reference_impl as ref
+from baselines import assert_plain_numbers, native_and_bindings, sinusoid
 
 import absmc
 import absmc.controllers.nftsmc
@@ -14,41 +14,16 @@ from absmc.errors import GainsError
 LAWS = ("super_twisting", "nftsmc")
 
 
-def _reference(robot):
-    return absmc.SinusoidReference(np.full(robot.nv, 0.2), 0.35 * np.pi, center=robot.q_home)
-
 
 @pytest.mark.parametrize("name", LAWS)
 def test_native_path_has_the_plain_versions_numbers(name, robot_copy):
-    robot = robot_copy("ur5")
-    ctrl = absmc.make_controller(name, robot)
-    assert ctrl.path.name == "native", ctrl.path
-    kw = dict(duration=0.5, q0=robot.q_home + 0.05, substeps=1)
-    lib = absmc.simulate(ctrl, _reference(robot), **kw)
-    plain = ref.simulate(name, robot, ctrl.gains, _reference(robot), **kw)
-    for field in ("q", "v", "tau"):
-        scale = max(1.0, np.abs(plain[field]).max())
-        np.testing.assert_allclose(getattr(lib, field), plain[field], rtol=0,
-                                   atol=1e-12 * scale, err_msg=field)
+    ctrl = assert_plain_numbers(name, robot_copy("ur5"))
     assert ctrl.s is not None and np.all(np.isfinite(ctrl.s))
 
 
 @pytest.mark.parametrize("name", LAWS)
 def test_bindings_path_equals_the_native_one(name, robot_copy, monkeypatch):
-    robot = robot_copy("ur5")
-    native = absmc.make_controller(name, robot)
-    assert native.path.name == "native", native.path
-    monkeypatch.setenv("ABSMC_NATIVE", "0")
-    slow_robot = robot_copy("ur5")
-    bindings = absmc.make_controller(name, slow_robot)
-    assert bindings.path.name == "bindings", bindings.path
-    kw = dict(duration=0.3, q0=robot.q_home + 0.05, substeps=1)
-    a = absmc.simulate(native, _reference(robot), **kw)
-    b = absmc.simulate(bindings, _reference(slow_robot), **kw)
-    for field in ("q", "tau"):
-        x, y = getattr(a, field), getattr(b, field)
-        np.testing.assert_allclose(x, y, rtol=0, atol=1e-10 * max(1.0, np.abs(y).max()),
-                                   err_msg=field)
+    native, bindings = native_and_bindings(name, robot_copy, monkeypatch, ("q", "tau"))
     np.testing.assert_allclose(native.s, bindings.s, rtol=0, atol=1e-10)
 
 
@@ -56,7 +31,7 @@ def test_bindings_path_equals_the_native_one(name, robot_copy, monkeypatch):
 @pytest.mark.parametrize("name", LAWS)
 def test_default_gains_converge(name, arm, robot_copy):
     robot = robot_copy(arm)
-    res = absmc.simulate(absmc.make_controller(name, robot), _reference(robot),
+    res = absmc.simulate(absmc.make_controller(name, robot), sinusoid(robot),
                          duration=3.0, q0=robot.q_home + 0.05)
     error = np.abs(res.z1)
     assert np.all(np.isfinite(res.tau))
@@ -115,7 +90,7 @@ def test_runs_native_with_an_observer_behind_the_safety_layer(name, robot_copy):
     ctrl = cls(robot, None, 1e-3, observer=absmc.MomentumObserver(10.0, 1e-3),
                safety=absmc.Safety(torque_rate_limit=2000.0))
     assert ctrl.path.name == "native", ctrl.path
-    res = absmc.simulate(ctrl, _reference(robot), duration=0.5, q0=robot.q_home + 0.05)
+    res = absmc.simulate(ctrl, sinusoid(robot), duration=0.5, q0=robot.q_home + 0.05)
     assert np.all(np.isfinite(res.tau))
     assert res.d_hat is not None and np.all(np.isfinite(res.d_hat))
     assert np.abs(res.z1[-100:]).max() < np.abs(res.z1[:10]).max()

@@ -7,7 +7,7 @@ arm, a bad gain is refused naming it, and it runs native behind the safety layer
 
 import numpy as np
 import pytest
-import reference_impl as ref
+from baselines import assert_plain_numbers, native_and_bindings, sinusoid
 
 import absmc
 import absmc.controllers.adrc
@@ -19,40 +19,15 @@ from absmc.errors import GainsError
 NAMES = ("tde", "adrc")
 
 
-def _reference(robot):
-    return absmc.SinusoidReference(np.full(robot.nv, 0.2), 0.35 * np.pi, center=robot.q_home)
-
 
 @pytest.mark.parametrize("name", NAMES)
 def test_native_has_the_plain_versions_numbers(name, robot_copy):
-    robot = robot_copy("ur5")
-    ctrl = absmc.make_controller(name, robot)
-    assert ctrl.path.name == "native", ctrl.path
-    kw = dict(duration=0.5, q0=robot.q_home + 0.05, substeps=1)
-    lib = absmc.simulate(ctrl, _reference(robot), **kw)
-    plain = ref.simulate(name, robot, ctrl.gains, _reference(robot), **kw)
-    for field in ("q", "v", "tau"):
-        scale = max(1.0, np.abs(plain[field]).max())
-        np.testing.assert_allclose(getattr(lib, field), plain[field], rtol=0,
-                                   atol=1e-12 * scale, err_msg=field)
+    assert_plain_numbers(name, robot_copy("ur5"))
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_bindings_path_equals_the_native_one(name, robot_copy, monkeypatch):
-    robot = robot_copy("ur5")
-    native = absmc.make_controller(name, robot)
-    assert native.path.name == "native", native.path
-    monkeypatch.setenv("ABSMC_NATIVE", "0")
-    slow_robot = robot_copy("ur5")
-    bindings = absmc.make_controller(name, slow_robot)
-    assert bindings.path.name == "bindings", bindings.path
-    kw = dict(duration=0.3, q0=robot.q_home + 0.05, substeps=1)
-    a = absmc.simulate(native, _reference(robot), **kw)
-    b = absmc.simulate(bindings, _reference(slow_robot), **kw)
-    for field in ("q", "v", "tau"):
-        x, y = getattr(a, field), getattr(b, field)
-        np.testing.assert_allclose(x, y, rtol=0, atol=1e-10 * max(1.0, np.abs(y).max()),
-                                   err_msg=field)
+    native_and_bindings(name, robot_copy, monkeypatch, ("q", "v", "tau"))
 
 
 @pytest.mark.parametrize("robot_name", ["ur5", "paper"])
@@ -60,7 +35,7 @@ def test_bindings_path_equals_the_native_one(name, robot_copy, monkeypatch):
 def test_default_gains_converge_and_stay_bounded(name, robot_name, robot_copy):
     robot = robot_copy(robot_name)
     ctrl = absmc.make_controller(name, robot)
-    run = absmc.simulate(ctrl, _reference(robot), duration=3.0, q0=robot.q_home + 0.05)
+    run = absmc.simulate(ctrl, sinusoid(robot), duration=3.0, q0=robot.q_home + 0.05)
     assert np.all(np.isfinite(run.tau))
     z, t = np.abs(np.asarray(run.z1)), np.asarray(run.t)
     start = z[0].max()
@@ -101,6 +76,6 @@ def test_runs_native_behind_the_safety_layer(name, robot_copy):
     robot = robot_copy("ur5")
     ctrl = absmc.make_controller(name, robot, safety=absmc.Safety(torque_rate_limit=2000.0))
     assert ctrl.path.name == "native", ctrl.path
-    run = absmc.simulate(ctrl, _reference(robot), duration=0.5, q0=robot.q_home + 0.05)
+    run = absmc.simulate(ctrl, sinusoid(robot), duration=0.5, q0=robot.q_home + 0.05)
     assert np.all(np.isfinite(run.tau))
     assert np.abs(np.asarray(run.z1))[-1].max() < 0.05

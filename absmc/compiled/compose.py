@@ -50,7 +50,7 @@ class CompiledLaw(NamedTuple):
     def state(self, gains: Mapping[str, np.ndarray], nv: int, mats: int | None = None
               ) -> Buffers:
         """Its buffers for nv joints (``mats`` matrices when it depends on the robot)."""
-        state = Buffers(nv, self.rows, self.mats if mats is None else mats, self.size)
+        state = Buffers(nv, self.rows, self.mats if mats is None else mats, self.size, "law")
         for name, row in self.gain_rows.items():
             state.w[row] = gains[name]
         return state
@@ -84,7 +84,6 @@ class ComposedState:
                  safety_stages: Mapping, *, hedge: bool):
         self.frame, self.law, self.law_state, self.safety = frame, law, law_state, safety
         self._safety_stages = safety_stages
-        self._law_mats = law_state.m.shape[0]
         self.observer: Buffers | None = None
         self._observer_stages: Mapping = {}
         self._hedge = hedge and "hedge" in law.stages
@@ -113,11 +112,9 @@ class ComposedState:
 
     def check_sizes(self) -> None:
         """Raise ValueError unless every buffer has its layout's size (C++ writes in them)."""
-        self.frame.check()
-        self.law_state.check_sizes("law", self.law.rows, self._law_mats, self.law.size)
-        self.safety.check()
-        if self.observer is not None and hasattr(self.observer, "check"):
-            self.observer.check()
+        for part in (self.frame, self.law_state, self.safety, self.observer):
+            if part is not None:
+                part.check_sizes()
 
     def regressor_buffers(self) -> tuple | None:
         """(q̇_r, q̈_r, Y) views when the law needs the regressor (:class:`CompiledLaw`)."""

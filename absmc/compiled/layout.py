@@ -105,7 +105,6 @@ def store_tree(row: np.ndarray, parents) -> None:
     row.view(np.int64)[:] = parents
 
 
-
 class Buffers:
     """One owner's compiled buffers for nv joints: rows ``w``, matrices ``m``, scalars ``s``.
 
@@ -114,10 +113,11 @@ class Buffers:
         rows: R, the rows of (R, nv).
         mats: K, the matrices of (K, nv, nv).
         size: S, the scalars.
+        name: The owner, in the refusal of :meth:`check_sizes`.
     """
 
-    def __init__(self, nv: int, rows: int, mats: int, size: int):
-        self.nv = nv
+    def __init__(self, nv: int, rows: int, mats: int, size: int, name: str = "state"):
+        self.nv, self.name, self._layout = nv, name, (rows, mats, size)
         self.w = np.zeros((rows, nv))
         self.m = np.zeros((mats, nv, nv))
         self.s = np.zeros(size)
@@ -127,12 +127,12 @@ class Buffers:
         """(w, m, s): the owner's part of every piece's arguments."""
         return self.w, self.m, self.s
 
-    def check_sizes(self, name: str, rows: int, mats: int, size: int) -> None:
+    def check_sizes(self) -> None:
         """Raise ValueError unless every buffer is contiguous float64 of its layout's size.
 
         A compiled step that received a smaller buffer would write past its end.
         """
-        n = self.nv
+        n, name, (rows, mats, size) = self.nv, self.name, self._layout
         for part, buffer, count in (("w", self.w, rows * n), ("m", self.m, mats * n * n),
                                     ("s", self.s, size)):
             if (buffer.size != count or buffer.dtype != np.float64
@@ -155,7 +155,7 @@ class FrameState(Buffers):
     """
 
     def __init__(self, dt: float, nq: int, nv: int, vector_space: bool, parents=None):
-        super().__init__(nv, F_ROWS, F_MATS, FS_SIZE)
+        super().__init__(nv, F_ROWS, F_MATS, FS_SIZE, "frame")
         self.nq = nq
         store_tree(self.w[PARENT], chain_parents(nv) if parents is None else parents)
         self.s[FS_DT] = dt
@@ -167,10 +167,6 @@ class FrameState(Buffers):
         for row in (TAU, TAU_NEW, TAU_PREV, D_OBS, DELTA_TAU):
             self.w[row] = 0.0
         self.s[[FS_HAS_TAU, FS_APPLIED, FS_HAS_PREV, FS_LIMITED]] = 0.0
-
-    def check(self) -> None:
-        """:meth:`Buffers.check_sizes` for the frame's layout."""
-        self.check_sizes("frame", F_ROWS, F_MATS, FS_SIZE)
 
     def observe(self, on: bool) -> None:
         """Whether an observer writes its estimate into :attr:`d_obs` at each step."""

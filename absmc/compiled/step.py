@@ -101,7 +101,6 @@ def compiled_run(path: StepPath, robot: Robot, state: ComposedState, checked: Ca
     finite, or makes the law overflow, instead (docs/design.md §8.5).
     """
     if path.name == NATIVE and python_observer is None:
-        state.check_sizes()
         native = bridge.step(robot.native_model(), robot.is_vector_space, state)
         step = native.run
     else:

@@ -456,6 +456,7 @@ class CompiledController(Controller):
         robot = self.robot
         self._sample = (np.zeros(robot.nq), np.zeros(robot.nq), np.zeros(robot.nv))
         self._run = None
+        self._entries = None  # the stages' entry points, on the python path's first call
         if type(self).compiled_law is not None:
             self._run = compiled_run(self._path, self.robot, state, self._checked,
                                      None if self.safety is None else self._hold,
@@ -559,7 +560,9 @@ class CompiledController(Controller):
             raise
         self._sample = (q, q_d, v_d)
         frame = state.frame
-        stages = {name: piece.entry for name, (piece, _) in state.stages().items()}
+        if self._entries is None:  # its safety layer's stages and the hedge, compiled once
+            self._entries = {name: piece.entry for name, (piece, _) in state.stages().items()}
+        stages = self._entries
         G = self.robot.gravity(q) if safety.on else None
         inputs = (q, v, q_d, v_d, a_d, frame.M, frame.M, G)
         if safety.on and stages["guard"](*inputs, *frame.args, *safety.args):

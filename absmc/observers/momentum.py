@@ -163,7 +163,7 @@ class MomentumObserver(DisturbanceObserver):
     def _allocate(self, nv: int) -> None:
         self._K = np.broadcast_to(self.K_O, (nv,)).astype(float)
         #: The compiled state (the layout above), which :meth:`update` uses too.
-        self.state = Buffers(nv, MO_ROWS, MO_MATS, MS_SIZE)
+        self.state = Buffers(nv, MO_ROWS, MO_MATS, MS_SIZE, "momentum observer")
         self.state.w[MO_DECAY] = np.exp(-self.dt * self._K)
         self.state.s[MS_DT] = self.dt
 

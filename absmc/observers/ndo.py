@@ -99,7 +99,7 @@ class NDOState(Buffers):
     """
 
     def __init__(self, nv: int, dt: float, eps: float, check_every: int):
-        super().__init__(nv, O_ROWS, OM_MATS, OS_SIZE)
+        super().__init__(nv, O_ROWS, OM_MATS, OS_SIZE, "NDO")
         self._dt, self._heps, self._every = dt, dt * eps, check_every
         self.reset()
 
@@ -121,10 +121,6 @@ class NDOState(Buffers):
     def parents(self) -> np.ndarray:
         """The kinematic tree (nv,) M and C are read on (an int64 view; a chain: dense)."""
         return self.ov[O_PARENT].view(np.int64)
-
-    def check(self) -> None:
-        """:meth:`Buffers.check_sizes` for the NDO's layout."""
-        self.check_sizes("NDO", O_ROWS, OM_MATS, OS_SIZE)
 
     def forget_previous(self) -> None:
         """No previous sample: the next update keeps d̂ and only takes its sample."""

@@ -37,7 +37,7 @@ class SafetyState(Buffers):
     """
 
     def __init__(self, nv: int):
-        super().__init__(nv, SV_ROWS, SV_MATS, SS_SIZE)
+        super().__init__(nv, SV_ROWS, SV_MATS, SS_SIZE, "safety")
         self.sv[[SV_EFFORT, SV_STEP, SV_UPPER, SV_VMAX]] = np.inf
         self.sv[SV_LOWER] = -np.inf
 
@@ -73,10 +73,6 @@ class SafetyState(Buffers):
         start = 0.0 if tau_start is None else tau_start
         self.sv[SV_LAST] = np.clip(start, -self.sv[SV_EFFORT], self.sv[SV_EFFORT])
         self.ss[[SS_FAULT, SS_FAULT_JOINT, SS_FAULT_SAMPLE, SS_COUNT, SS_HELD]] = 0.0
-
-    def check(self) -> None:
-        """:meth:`Buffers.check_sizes` for the safety layer's layout."""
-        self.check_sizes("safety", SV_ROWS, SV_MATS, SS_SIZE)
 
     @property
     def on(self) -> bool:
