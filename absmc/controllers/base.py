@@ -456,7 +456,7 @@ class CompiledController(Controller):
         robot = self.robot
         self._sample = (np.zeros(robot.nq), np.zeros(robot.nq), np.zeros(robot.nv))
         self._run = None
-        self._entries = None  # the stages' entry points, on the python path's first call
+        self._entries = None
         if type(self).compiled_law is not None:
             self._run = compiled_run(self._path, self.robot, state, self._checked,
                                      None if self.safety is None else self._hold,
@@ -544,6 +544,8 @@ class CompiledController(Controller):
 
     #: (q, q_d, q̇_d) of the period in progress on the python path (:meth:`law` reads them).
     _sample: tuple = ()
+    #: The stages' entry points on the python path, built on its first call after reset.
+    _entries: dict | None = None
 
     def _step(self, q, v, q_d, v_d, a_d) -> np.ndarray:
         """The python path (:meth:`Controller._step`), undone if its torque is not finite.
