@@ -693,35 +693,19 @@ int plant_init(PlantObject* self, PyObject* args, PyObject*) {
   return 0;
 }
 
-// Plant.step(q, v, tau, h, d_first, d_time, k) -> ok, or None when an input is not a
-// C-contiguous float64 array of its size (nothing computed). d_first (nv,): the whole
-// disturbance at the first stage, or None; d_time (3, nv): its time-only part at t, t + h/2,
-// t + h, or None; k (nv,): viscous friction −k ∘ q̇, or None for no disturbance at all.
-// q and v may be the result buffers themselves.
-PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs) {
-  if (self->owner == nullptr) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.Plant was not initialised");
-    return nullptr;
-  }
-  if (nargs != 7) {
-    PyErr_SetString(PyExc_TypeError, "step(q, v, tau, h, d_first, d_time, k) takes 7 arguments");
-    return nullptr;
-  }
+// One RK4 step of h [s] from (q, q̇) under the held τ into (q_out, q̇_out), which may be q and q̇
+// themselves; whether the new state is finite with every |q̇_i| within the bound. The stage
+// torques: τ when ``k`` is null (no disturbance); else τ + ``first`` at the first stage when
+// it is given (the sample's whole disturbance), and τ + d_t − k ∘ q̇ at the others, d_t the
+// row of ``time`` (3 × nv: t, t + h/2, t + h) for the stage time, or 0 without it.
+bool rk4_step(PlantObject* self, const double* q_p, const double* v_p, const double* tau_p,
+              double h, const double* first, const double* time, const double* k,
+              double* q_out, double* v_out) {
   const Model& m = *self->owner->model;
   Data& data = *self->data;
   const Py_ssize_t nq = m.nq, n = m.nv;
-  const double h = PyFloat_AsDouble(args[3]);
-  if (h == -1.0 && PyErr_Occurred()) return nullptr;
-  Buffer q_b, v_b, tau_b, first_b, time_b, k_b;
-  const bool forced = args[6] != Py_None, has_first = args[4] != Py_None,
-             has_time = args[5] != Py_None;
-  if (!q_b.take_vector(args[0], nq) || !v_b.take_vector(args[1], n) ||
-      !tau_b.take_vector(args[2], n) || (forced && !k_b.take_vector(args[6], n)) ||
-      (has_first && !first_b.take_vector(args[4], n)) ||
-      (has_time && !time_b.take(args[5], 3 * n)))
-    Py_RETURN_NONE;
   using Vec = Eigen::Map<const Eigen::VectorXd>;
-  const Vec q(q_b.doubles(), nq), v(v_b.doubles(), n), tau(tau_b.doubles(), n);
+  const Vec q(q_p, nq), v(v_p, n), tau(tau_p, n);
   Eigen::VectorXd &q_s = *self->q_s, &v_s = *self->v_s, &v2 = *self->v2, &v3 = *self->v3;
   Eigen::VectorXd &a1 = *self->a1, &a2 = *self->a2, &a3 = *self->a3;
   Eigen::VectorXd &tau_d = *self->tau_d, &dq = *self->dq;
@@ -729,14 +713,14 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
 
   // q̈ at one stage, from the state (qs, vs): ABA under τ plus the disturbance there.
   auto accel = [&](int stage, const auto& qs, const auto& vs) -> const Eigen::VectorXd& {
-    if (!forced) {
+    if (k == nullptr) {
       tau_d = tau;
-    } else if (stage == 0 && has_first) {
-      for (Py_ssize_t i = 0; i < n; ++i) tau_d[i] = tau[i] + first_b.doubles()[i];
+    } else if (stage == 0 && first != nullptr) {
+      for (Py_ssize_t i = 0; i < n; ++i) tau_d[i] = tau[i] + first[i];
     } else {  // as kernels.add_forcing: τ + d_t − k ∘ q̇
-      const double* dt = has_time ? time_b.doubles() + time_row[stage] * n : nullptr;
+      const double* dt = time != nullptr ? time + time_row[stage] * n : nullptr;
       for (Py_ssize_t i = 0; i < n; ++i)
-        tau_d[i] = tau[i] + (dt != nullptr ? dt[i] : 0.0) - k_b.doubles()[i] * vs[i];
+        tau_d[i] = tau[i] + (dt != nullptr ? dt[i] : 0.0) - k[i] * vs[i];
     }
     pin::aba(m, data, qs, vs, tau_d);
     return data.ddq;
@@ -758,9 +742,41 @@ PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs)
   dq = h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v_s);
   pin::integrate(m, q, dq, q_s);
   v_s = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-  Eigen::Map<Eigen::VectorXd>(static_cast<double*>(self->out[0].buf), nq) = q_s;
-  Eigen::Map<Eigen::VectorXd>(static_cast<double*>(self->out[1].buf), n) = v_s;
-  const bool ok = q_s.allFinite() && (v_s.array().abs() <= self->velocity_bound).all();
+  Eigen::Map<Eigen::VectorXd>(q_out, nq) = q_s;
+  Eigen::Map<Eigen::VectorXd>(v_out, n) = v_s;
+  return q_s.allFinite() && (v_s.array().abs() <= self->velocity_bound).all();
+}
+
+// Plant.step(q, v, tau, h, d_first, d_time, k) -> ok, or None when an input is not a
+// C-contiguous float64 array of its size (nothing computed): rk4_step into the result
+// buffers. d_first (nv,): the whole disturbance at the first stage, or None; d_time (3, nv):
+// its time-only part at t, t + h/2, t + h, or None; k (nv,): viscous friction −k ∘ q̇, or None
+// for no disturbance at all. q and v may be the result buffers themselves.
+PyObject* plant_step(PlantObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (self->owner == nullptr) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Plant was not initialised");
+    return nullptr;
+  }
+  if (nargs != 7) {
+    PyErr_SetString(PyExc_TypeError, "step(q, v, tau, h, d_first, d_time, k) takes 7 arguments");
+    return nullptr;
+  }
+  const Py_ssize_t nq = self->owner->model->nq, n = self->owner->model->nv;
+  const double h = PyFloat_AsDouble(args[3]);
+  if (h == -1.0 && PyErr_Occurred()) return nullptr;
+  Buffer q_b, v_b, tau_b, first_b, time_b, k_b;
+  const bool forced = args[6] != Py_None, has_first = args[4] != Py_None,
+             has_time = args[5] != Py_None;
+  if (!q_b.take_vector(args[0], nq) || !v_b.take_vector(args[1], n) ||
+      !tau_b.take_vector(args[2], n) || (forced && !k_b.take_vector(args[6], n)) ||
+      (has_first && !first_b.take_vector(args[4], n)) ||
+      (has_time && !time_b.take(args[5], 3 * n)))
+    Py_RETURN_NONE;
+  const bool ok = rk4_step(
+      self, q_b.doubles(), v_b.doubles(), tau_b.doubles(), h,
+      forced && has_first ? first_b.doubles() : nullptr, has_time ? time_b.doubles() : nullptr,
+      forced ? k_b.doubles() : nullptr, static_cast<double*>(self->out[0].buf),
+      static_cast<double*>(self->out[1].buf));
   return PyBool_FromLong(ok);
 }
 
@@ -773,14 +789,10 @@ PyMethodDef plant_methods[] = {
 
 PyTypeObject PlantType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
-// ------------------------------------------------------------------------------ MujocoLoop
-// simulate()'s periods on a MuJoCo plant, compiled (absmc/plants/mujoco_loop.py; docs/design.md
-// §8.7): per period, the sample's record, the controller's Step, the plant's ranges, the held
-// torque and disturbance as generalised force or actuator control, MuJoCo's steps, the state
-// read back and checked. The arithmetic is the Python loop's (absmc/simulate.py and
-// absmc/plants/mujoco.py), term for term. MuJoCo is reached through the C addresses of
-// mj_step and of its thread-local log-handler hook that the Python side finds in the mujoco
-// package's library: no MuJoCo header or library is needed to build this module.
+// ------------------------------------------------------------------------------ MuJoCo
+// MuJoCo is reached through the C addresses of mj_step and of its thread-local log-handler
+// hook that the Python side finds in the mujoco package's library
+// (absmc/plants/mujoco_private.py): no MuJoCo header or library is needed to build this module.
 
 // MuJoCo's mjLogMessage (mjtype.h, MuJoCo 4): what its log handler receives.
 struct MjLogMessage {
@@ -844,9 +856,22 @@ bool mujoco_steps(const MujocoFunctions& f, const void* m, void* d, int n) {
   return ok;
 }
 
+
+// ------------------------------------------------------------------------------ Loop
+// simulate()'s periods in one compiled call, on a plant that exports a compiled step
+// (absmc/plants/compiled_loop.py; docs/design.md §8.7): per period, the sample's record, the
+// controller's Step, then the plant's period: for the Pinocchio plant its saturation and
+// `substeps` rk4_step calls (the Plant above), for a MuJoCo plant its ranges, the held torque
+// and disturbance as generalised force or actuator control, MuJoCo's steps and the state
+// read back and checked. The arithmetic is the Python loop's (absmc/simulate.py,
+// absmc/plants/pinocchio.py and absmc/plants/mujoco.py), term for term.
+
+// The plant a Loop steps, and the plant a loop buffer belongs to (ANY: every plant's).
+enum LoopPlant { ANY, MUJOCO, RK4 };
+
 // The loop's buffers. Python passes them by name (LOOP_BUFFERS below: absmc/plants/
-// mujoco_loop.py's dict), never by position; this enum only numbers them inside this file.
-// float64 unless said, each may be None where marked (optional).
+// compiled_loop.py's and its plants' dicts), never by position; this enum only numbers them
+// inside this file. float64 unless said, each may be None where marked (optional).
 enum LoopBuffer {
   // MuJoCo's mjData (views): qpos, qvel, qfrc_applied, ctrl, qfrc_actuator, the warning
   // counts (int32)
@@ -855,11 +880,14 @@ enum LoopBuffer {
   // continuous joints (cos index; sin is next), MuJoCo dof of each velocity, the joints with
   // a torque actuator and their ctrl index, the warning counts that end the run (all)
   L_PLAIN_Q, L_PLAIN_ADR, L_COS_Q, L_CONT_ADR, L_DOF, L_MOTOR_JOINT, L_MOTOR_CTRL, L_WATCHED,
-  // the plant's ranges (nv): 1/(gear·gain), ctrl range, gain, force range, gear, actuator
-  // force range
+  // the MuJoCo plant's ranges (nv): 1/(gear·gain), ctrl range, gain, force range, gear,
+  // actuator force range
   L_INV_SCALE, L_CTRL_LO, L_CTRL_HI, L_GAIN, L_FORCE_LO, L_FORCE_HI, L_GEAR, L_ACT_LO, L_ACT_HI,
-  // the disturbance (optional): viscous k (nv), the time-only part at the samples (rows, nv),
-  // its mean over each substep (periods, substeps, nv; none: τ held over the period)
+  // the Pinocchio plant's effort limits (nv, optional: none)
+  L_LIMIT,
+  // the disturbance (optional): viscous k (nv); for MuJoCo its time-only part at the samples
+  // (rows, nv) and its mean over each substep (periods, substeps, nv; none: τ held over the
+  // period); for the Pinocchio plant the time-only part comes with each run() call
   L_VISCOUS, L_D_SAMPLE, L_D_MEAN,
   // the reference at the samples: q_d (rows, nq), q̇_d, q̈_d (rows, nv)
   L_Q_REF, L_V_REF, L_A_REF,
@@ -875,33 +903,38 @@ enum LoopBuffer {
   N_LOOP_BUFFERS
 };
 
-// Each buffer's name, as Python passes it, and its element type ('d' float64, 'q' int64,
-// 'i' int32); every LoopBuffer once (checked when this file compiles).
+// Each buffer's name, as Python passes it, its element type ('d' float64, 'q' int64, 'i'
+// int32) and the plant it belongs to; every LoopBuffer once (checked when this file compiles).
 struct LoopBufferName {
   LoopBuffer which;
   const char* name;
   char code;
+  LoopPlant plant;
 };
 constexpr LoopBufferName LOOP_BUFFERS[] = {
-    {L_QPOS, "qpos", 'd'}, {L_QVEL, "qvel", 'd'}, {L_QFRC_APPLIED, "qfrc_applied", 'd'},
-    {L_CTRL, "ctrl", 'd'}, {L_QFRC_ACTUATOR, "qfrc_actuator", 'd'},
-    {L_WARNINGS, "warnings", 'i'},
-    {L_PLAIN_Q, "plain_q", 'q'}, {L_PLAIN_ADR, "plain_adr", 'q'}, {L_COS_Q, "cos_q", 'q'},
-    {L_CONT_ADR, "cont_adr", 'q'}, {L_DOF, "dof", 'q'}, {L_MOTOR_JOINT, "motor_joint", 'q'},
-    {L_MOTOR_CTRL, "motor_ctrl", 'q'}, {L_WATCHED, "watched", 'q'},
-    {L_INV_SCALE, "inv_scale", 'd'}, {L_CTRL_LO, "ctrl_lo", 'd'}, {L_CTRL_HI, "ctrl_hi", 'd'},
-    {L_GAIN, "gain", 'd'}, {L_FORCE_LO, "force_lo", 'd'}, {L_FORCE_HI, "force_hi", 'd'},
-    {L_GEAR, "gear", 'd'}, {L_ACT_LO, "act_lo", 'd'}, {L_ACT_HI, "act_hi", 'd'},
-    {L_VISCOUS, "viscous", 'd'}, {L_D_SAMPLE, "d_sample", 'd'}, {L_D_MEAN, "d_mean", 'd'},
-    {L_Q_REF, "q_ref", 'd'}, {L_V_REF, "v_ref", 'd'}, {L_A_REF, "a_ref", 'd'},
-    {L_REC_Q, "rec_q", 'd'}, {L_REC_V, "rec_v", 'd'}, {L_REC_TAU, "rec_tau", 'd'},
-    {L_REC_APPLIED, "rec_applied", 'd'}, {L_REC_D, "rec_d", 'd'},
-    {L_REC_DHAT, "rec_dhat", 'd'}, {L_REC_DHAT2, "rec_Dhat", 'd'}, {L_REC_P, "rec_p", 'd'},
-    {L_REC_BETA, "rec_beta", 'd'},
-    {L_TAU, "tau", 'd'}, {L_APPLIED_IN, "applied_in", 'd'}, {L_CS, "cs", 'd'},
-    {L_SS, "ss", 'd'}, {L_DHAT, "dhat", 'd'}, {L_DHAT2, "Dhat", 'd'},
-    {L_PLANT_Q, "plant_q", 'd'}, {L_PLANT_V, "plant_v", 'd'},
-    {L_PLANT_APPLIED, "plant_applied", 'd'}};
+    {L_QPOS, "qpos", 'd', MUJOCO}, {L_QVEL, "qvel", 'd', MUJOCO},
+    {L_QFRC_APPLIED, "qfrc_applied", 'd', MUJOCO}, {L_CTRL, "ctrl", 'd', MUJOCO},
+    {L_QFRC_ACTUATOR, "qfrc_actuator", 'd', MUJOCO}, {L_WARNINGS, "warnings", 'i', MUJOCO},
+    {L_PLAIN_Q, "plain_q", 'q', MUJOCO}, {L_PLAIN_ADR, "plain_adr", 'q', MUJOCO},
+    {L_COS_Q, "cos_q", 'q', MUJOCO}, {L_CONT_ADR, "cont_adr", 'q', MUJOCO},
+    {L_DOF, "dof", 'q', MUJOCO}, {L_MOTOR_JOINT, "motor_joint", 'q', MUJOCO},
+    {L_MOTOR_CTRL, "motor_ctrl", 'q', MUJOCO}, {L_WATCHED, "watched", 'q', MUJOCO},
+    {L_INV_SCALE, "inv_scale", 'd', MUJOCO}, {L_CTRL_LO, "ctrl_lo", 'd', MUJOCO},
+    {L_CTRL_HI, "ctrl_hi", 'd', MUJOCO}, {L_GAIN, "gain", 'd', MUJOCO},
+    {L_FORCE_LO, "force_lo", 'd', MUJOCO}, {L_FORCE_HI, "force_hi", 'd', MUJOCO},
+    {L_GEAR, "gear", 'd', MUJOCO}, {L_ACT_LO, "act_lo", 'd', MUJOCO},
+    {L_ACT_HI, "act_hi", 'd', MUJOCO}, {L_LIMIT, "limit", 'd', RK4},
+    {L_VISCOUS, "viscous", 'd', ANY}, {L_D_SAMPLE, "d_sample", 'd', MUJOCO},
+    {L_D_MEAN, "d_mean", 'd', MUJOCO},
+    {L_Q_REF, "q_ref", 'd', ANY}, {L_V_REF, "v_ref", 'd', ANY}, {L_A_REF, "a_ref", 'd', ANY},
+    {L_REC_Q, "rec_q", 'd', ANY}, {L_REC_V, "rec_v", 'd', ANY}, {L_REC_TAU, "rec_tau", 'd', ANY},
+    {L_REC_APPLIED, "rec_applied", 'd', ANY}, {L_REC_D, "rec_d", 'd', ANY},
+    {L_REC_DHAT, "rec_dhat", 'd', ANY}, {L_REC_DHAT2, "rec_Dhat", 'd', ANY},
+    {L_REC_P, "rec_p", 'd', ANY}, {L_REC_BETA, "rec_beta", 'd', ANY},
+    {L_TAU, "tau", 'd', ANY}, {L_APPLIED_IN, "applied_in", 'd', ANY}, {L_CS, "cs", 'd', ANY},
+    {L_SS, "ss", 'd', ANY}, {L_DHAT, "dhat", 'd', ANY}, {L_DHAT2, "Dhat", 'd', ANY},
+    {L_PLANT_Q, "plant_q", 'd', ANY}, {L_PLANT_V, "plant_v", 'd', ANY},
+    {L_PLANT_APPLIED, "plant_applied", 'd', ANY}};
 static_assert(sizeof(LOOP_BUFFERS) / sizeof(LOOP_BUFFERS[0]) == N_LOOP_BUFFERS,
               "a name for every loop buffer");
 
@@ -923,31 +956,38 @@ constexpr bool loop_names_ok() {
 }
 static_assert(loop_names_ok(), "every loop buffer named once");
 
-// A key of ``buffers`` that is not a loop buffer's name, or nullptr.
-PyObject* loop_unknown(PyObject* buffers) {
+// Whether buffer ``b`` belongs to a loop on ``plant``.
+bool loop_takes(const LoopBufferName& b, LoopPlant plant) {
+  return b.plant == ANY || b.plant == plant;
+}
+
+// A key of ``buffers`` that is not the name of a buffer of a loop on ``plant``, or nullptr.
+PyObject* loop_unknown(PyObject* buffers, LoopPlant plant) {
   PyObject *key, *value;
   Py_ssize_t pos = 0;
   while (PyDict_Next(buffers, &pos, &key, &value)) {
     const char* name = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : nullptr;
     bool known = false;
     for (const LoopBufferName& b : LOOP_BUFFERS)
-      known = known || (name != nullptr && std::strcmp(name, b.name) == 0);
+      known = known || (name != nullptr && loop_takes(b, plant) && std::strcmp(name, b.name) == 0);
     if (!known) return key;
   }
   return nullptr;
 }
 
-// Why run() returned (absmc/plants/mujoco_loop.py's names).
+// Why run() returned (absmc/plants/compiled_loop.py's names).
 enum LoopStop { DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE };
 
 // Largest |applied − sent| of an actuator's torque, relative to |sent| + 1 N·m
 // (absmc/plants/mujoco.py's APPLIED_TOLERANCE).
 constexpr double APPLIED_TOLERANCE = 1e-9;
 
-struct MujocoLoopObject {
+struct LoopObject {
   PyObject_HEAD
   StepObject* step;
-  PyObject* mj_model;  // the mujoco.MjModel and MjData the addresses are of (held)
+  LoopPlant plant;
+  PlantObject* rk4;    // the Pinocchio plant's RK4 step (held), or nullptr
+  PyObject* mj_model;  // the mujoco.MjModel and MjData the addresses are of (held), or nullptr
   PyObject* mj_data;
   const void* m;
   void* d;
@@ -958,10 +998,14 @@ struct MujocoLoopObject {
   Py_ssize_t len[N_LOOP_BUFFERS];  // items of each buffer (0 for None)
   Py_ssize_t nq, nv, rows, substeps, n_plain, n_cont, n_motor, n_watched, cs_applied, ss_fault;
   bool feed_applied, limited;
-  double velocity_bound;
+  double velocity_bound, dt;
+  // the Pinocchio plant's time-only disturbance at each substep's three stage times
+  // (periods block_first … block_first + block_n − 1, substeps, 3, nv) during a run(), or null
+  const double* block;
+  Py_ssize_t block_first, block_n;
 };
 
-void loop_dealloc(MujocoLoopObject* self) {
+void loop_dealloc(LoopObject* self) {
   if (self->views != nullptr) {
     for (std::size_t k = 0; k < self->views->size(); ++k)
       if ((*self->held)[k]) PyBuffer_Release(&(*self->views)[k]);
@@ -969,31 +1013,44 @@ void loop_dealloc(MujocoLoopObject* self) {
   delete self->views;
   delete self->held;
   Py_XDECREF(reinterpret_cast<PyObject*>(self->step));
+  Py_XDECREF(reinterpret_cast<PyObject*>(self->rk4));
   Py_XDECREF(self->mj_model);
   Py_XDECREF(self->mj_data);
   Py_TYPE(self)->tp_free(reinterpret_cast<PyObject*>(self));
 }
 
 template <typename T>
-T* loop_buf(const MujocoLoopObject* self, int which) {
+T* loop_buf(const LoopObject* self, int which) {
   return static_cast<T*>(self->buf[which]);
 }
 
-// Check every buffer's item count and every index against the arrays it indexes: an index
-// out of range would make run() write outside them.
-bool loop_check(MujocoLoopObject* self) {
-  const Py_ssize_t nq = self->nq, nv = self->nv, rows = self->rows, periods = rows - 1;
-  const Py_ssize_t nqpos = self->len[L_QPOS], nqvel = self->len[L_QVEL];
-  struct Want { int which; Py_ssize_t n; bool optional; };
+// A buffer's wanted item count: ``n``, and whether it may be None.
+struct Want {
+  int which;
+  Py_ssize_t n;
+  bool optional;
+};
+
+// Whether each buffer of ``wants`` holds its count (or is None where optional); false with a
+// Python error naming the first that does not.
+bool loop_sizes(const LoopObject* self, const Want* wants, std::size_t n_wants) {
+  for (std::size_t k = 0; k < n_wants; ++k) {
+    const Want& w = wants[k];
+    const bool none = self->buf[w.which] == nullptr;
+    if ((none && !w.optional) || (!none && self->len[w.which] != w.n)) {
+      PyErr_Format(PyExc_ValueError, "absmc._native.Loop: buffer '%s' holds %zd values, "
+                   "not %zd", loop_name(w.which), self->len[w.which], w.n);
+      return false;
+    }
+  }
+  return true;
+}
+
+// The buffers every loop has: their sizes and which come in pairs.
+bool loop_check_common(const LoopObject* self) {
+  const Py_ssize_t nq = self->nq, nv = self->nv, rows = self->rows;
   const Want wants[] = {
-      {L_QFRC_APPLIED, nqvel, false}, {L_QFRC_ACTUATOR, nqvel, false},
-      {L_PLAIN_Q, self->n_plain, true}, {L_PLAIN_ADR, self->n_plain, true},
-      {L_CONT_ADR, self->n_cont, true}, {L_DOF, nv, false},
-      {L_MOTOR_CTRL, self->n_motor, true}, {L_INV_SCALE, nv, false}, {L_CTRL_LO, nv, false},
-      {L_CTRL_HI, nv, false}, {L_GAIN, nv, false}, {L_FORCE_LO, nv, false},
-      {L_FORCE_HI, nv, false}, {L_GEAR, nv, false}, {L_ACT_LO, nv, false},
-      {L_ACT_HI, nv, false}, {L_VISCOUS, nv, true}, {L_D_SAMPLE, rows * nv, true},
-      {L_D_MEAN, periods * self->substeps * nv, true}, {L_Q_REF, rows * nq, false},
+      {L_VISCOUS, nv, true}, {L_Q_REF, rows * nq, false},
       {L_V_REF, rows * nv, false}, {L_A_REF, rows * nv, false}, {L_REC_Q, rows * nq, false},
       {L_REC_V, rows * nv, false}, {L_REC_TAU, rows * nv, false},
       {L_REC_APPLIED, rows * nv, false}, {L_REC_D, rows * nv, true},
@@ -1001,78 +1058,92 @@ bool loop_check(MujocoLoopObject* self) {
       {L_REC_P, rows * nv, true}, {L_REC_BETA, rows * nv, true}, {L_TAU, nv, false},
       {L_APPLIED_IN, nv, false}, {L_DHAT, nv, true}, {L_DHAT2, nv, true},
       {L_PLANT_Q, nq, false}, {L_PLANT_V, nv, false}, {L_PLANT_APPLIED, nv, false}};
-  for (const Want& w : wants) {
-    const bool none = self->buf[w.which] == nullptr;
-    if ((none && !w.optional) || (!none && self->len[w.which] != w.n)) {
-      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer '%s' holds %zd values, "
-                   "not %zd", loop_name(w.which), self->len[w.which], w.n);
-      return false;
-    }
-  }
+  if (!loop_sizes(self, wants, sizeof(wants) / sizeof(wants[0]))) return false;
   const bool pairs = (self->buf[L_REC_DHAT] == nullptr) == (self->buf[L_DHAT] == nullptr) &&
                      (self->buf[L_REC_DHAT2] == nullptr) == (self->buf[L_DHAT2] == nullptr) &&
                      (self->buf[L_REC_P] == nullptr) == (self->buf[L_REC_BETA] == nullptr) &&
-                     (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr) &&
-                     self->len[L_MOTOR_JOINT] == self->n_motor &&
-                     self->len[L_COS_Q] == self->n_cont && self->len[L_WATCHED] == self->n_watched;
+                     (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr);
+  if (!pairs || self->cs_applied < 0 || self->cs_applied >= self->len[L_CS] ||
+      self->ss_fault < 0 || self->ss_fault >= self->len[L_SS]) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: inconsistent optional buffers");
+    return false;
+  }
+  return true;
+}
+
+// The Pinocchio plant's buffers and its model's sizes against the controller's.
+bool loop_check_rk4(const LoopObject* self) {
+  const Want wants[] = {{L_LIMIT, self->nv, true}};
+  if (!loop_sizes(self, wants, 1)) return false;
+  const Model& plant = *self->rk4->owner->model;
+  if (plant.nq != self->nq || plant.nv != self->nv ||
+      self->limited != (self->buf[L_LIMIT] != nullptr) || !(self->dt > 0.0)) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: the plant's sizes, limits or period "
+                    "do not fit the controller's");
+    return false;
+  }
+  return true;
+}
+
+// The MuJoCo plant's buffers, and every index against the arrays it indexes: an index out of
+// range would make run() write outside them.
+bool loop_check_mujoco(LoopObject* self) {
+  const Py_ssize_t nq = self->nq, nv = self->nv, rows = self->rows, periods = rows - 1;
+  const Py_ssize_t nqpos = self->len[L_QPOS], nqvel = self->len[L_QVEL];
+  const Want wants[] = {
+      {L_QFRC_APPLIED, nqvel, false}, {L_QFRC_ACTUATOR, nqvel, false},
+      {L_PLAIN_Q, self->n_plain, true}, {L_PLAIN_ADR, self->n_plain, true},
+      {L_CONT_ADR, self->n_cont, true}, {L_DOF, nv, false},
+      {L_MOTOR_CTRL, self->n_motor, true}, {L_INV_SCALE, nv, false}, {L_CTRL_LO, nv, false},
+      {L_CTRL_HI, nv, false}, {L_GAIN, nv, false}, {L_FORCE_LO, nv, false},
+      {L_FORCE_HI, nv, false}, {L_GEAR, nv, false}, {L_ACT_LO, nv, false},
+      {L_ACT_HI, nv, false}, {L_D_SAMPLE, rows * nv, true},
+      {L_D_MEAN, periods * self->substeps * nv, true}};
+  if (!loop_sizes(self, wants, sizeof(wants) / sizeof(wants[0]))) return false;
   auto within = [&](int which, Py_ssize_t n, Py_ssize_t bound) {
     const std::int64_t* x = loop_buf<std::int64_t>(self, which);
     for (Py_ssize_t i = 0; i < n; ++i)
       if (x[i] < 0 || x[i] >= bound) return false;
     return true;
   };
-  if (!pairs || self->cs_applied < 0 || self->cs_applied >= self->len[L_CS] ||
-      self->ss_fault < 0 || self->ss_fault >= self->len[L_SS] ||
+  if (self->len[L_MOTOR_JOINT] != self->n_motor || self->len[L_COS_Q] != self->n_cont ||
+      self->len[L_WATCHED] != self->n_watched ||
       !within(L_PLAIN_Q, self->n_plain, nq) || !within(L_PLAIN_ADR, self->n_plain, nqpos) ||
       !within(L_COS_Q, self->n_cont, nq - 1) || !within(L_CONT_ADR, self->n_cont, nqpos) ||
       !within(L_DOF, nv, nqvel) || !within(L_MOTOR_JOINT, self->n_motor, nv) ||
       !within(L_MOTOR_CTRL, self->n_motor, self->len[L_CTRL]) ||
       !within(L_WATCHED, self->n_watched, self->len[L_WARNINGS]) ||
       self->n_plain + 2 * self->n_cont != nq) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: inconsistent index maps");
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: inconsistent index maps");
     return false;
   }
   return true;
 }
 
-// MujocoLoop(step, functions, mj_model, mj_data, addresses, buffers, sizes, velocity_bound):
-// ``functions`` the C addresses (mj_step, _mjPRIVATE_setTlsLogHandler); ``addresses`` those
-// of the mjModel and mjData;
-// ``buffers`` a dict of every LOOP_BUFFERS name (no other); ``sizes`` (rows, substeps, feed_applied,
-// limited, cs_applied, ss_fault): samples recorded, MuJoCo steps per period, whether the
-// observer takes the applied τ after a clipped period, whether the plant has ranges, and
-// the indices of the applied-torque flag in cs and of the fault in ss.
-int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
-  PyObject *step_o, *model_o, *data_o, *buffers_o;
+// The plant argument of Loop(): a Plant (the Pinocchio plant's RK4 step), or the tuple
+// ((mj_step, _mjPRIVATE_setTlsLogHandler), mj_model, mj_data, (mjModel*, mjData*)) of C
+// addresses and the objects they are of. False with a Python error set otherwise.
+bool loop_take_plant(LoopObject* self, PyObject* plant) {
+  if (PyObject_TypeCheck(plant, &PlantType)) {
+    auto* rk4 = reinterpret_cast<PlantObject*>(plant);
+    if (rk4->owner == nullptr) {
+      PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: the Plant was not initialised");
+      return false;
+    }
+    Py_INCREF(plant);
+    self->rk4 = rk4;
+    self->plant = RK4;
+    return true;
+  }
+  PyObject *model_o, *data_o;
   unsigned long long fn_step, fn_set, m_addr, d_addr;
-  Py_ssize_t rows, substeps, cs_applied, ss_fault;
-  int feed, limited;
-  double bound;
-  if (!PyArg_ParseTuple(args, "O!(KK)OO(KK)O!(nnppnn)d", &StepType, &step_o, &fn_step, &fn_set,
-                        &model_o, &data_o, &m_addr, &d_addr, &PyDict_Type, &buffers_o, &rows,
-                        &substeps, &feed, &limited, &cs_applied, &ss_fault, &bound))
-    return -1;
-  if (self->step != nullptr) {
-    PyErr_SetString(PyExc_TypeError, "absmc._native.MujocoLoop is initialised once");
-    return -1;
+  if (!PyArg_ParseTuple(plant, "(KK)OO(KK)", &fn_step, &fn_set, &model_o, &data_o, &m_addr,
+                        &d_addr))
+    return false;
+  if (fn_step == 0 || fn_set == 0 || m_addr == 0 || d_addr == 0) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: bad MuJoCo addresses");
+    return false;
   }
-  auto* step = reinterpret_cast<StepObject*>(step_o);
-  if (step->owner == nullptr) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: the Step was not initialised");
-    return -1;
-  }
-  if (fn_step == 0 || fn_set == 0 || m_addr == 0 || d_addr == 0 || rows < 2 ||
-      substeps < 1) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop: bad addresses or sizes");
-    return -1;
-  }
-  if (PyObject* unknown = loop_unknown(buffers_o)) {  // a missing one is named below
-    PyErr_Clear();
-    PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: no buffer is named %R", unknown);
-    return -1;
-  }
-  Py_INCREF(step_o);
-  self->step = step;
   Py_INCREF(model_o);
   self->mj_model = model_o;
   Py_INCREF(data_o);
@@ -1081,30 +1152,73 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   self->d = reinterpret_cast<void*>(static_cast<std::uintptr_t>(d_addr));
   self->f = {reinterpret_cast<MjStep>(static_cast<std::uintptr_t>(fn_step)),
              reinterpret_cast<MjSetTlsLogHandler>(static_cast<std::uintptr_t>(fn_set))};
+  self->plant = MUJOCO;
+  return true;
+}
+
+// Every buffer of the loop's plant from the dict ``buffers`` (each name of LOOP_BUFFERS that
+// belongs to it, and no other): held, with its item count. False with a Python error set.
+bool loop_take_buffers(LoopObject* self, PyObject* buffers) {
+  if (PyObject* unknown = loop_unknown(buffers, self->plant)) {  // a missing one is named below
+    PyErr_Clear();
+    PyErr_Format(PyExc_ValueError, "absmc._native.Loop: no buffer is named %R", unknown);
+    return false;
+  }
   self->views = new std::vector<Py_buffer>(N_LOOP_BUFFERS);
   self->held = new std::vector<bool>(N_LOOP_BUFFERS, false);
   for (const LoopBufferName& b : LOOP_BUFFERS) {
     const int k = b.which;
-    PyObject* obj = PyDict_GetItemString(buffers_o, b.name);  // borrowed
     self->buf[k] = nullptr;
     self->len[k] = 0;
+    if (!loop_takes(b, self->plant)) continue;
+    PyObject* obj = PyDict_GetItemString(buffers, b.name);  // borrowed
     if (obj == nullptr) {
-      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: no buffer '%s'", b.name);
-      return -1;
+      PyErr_Format(PyExc_ValueError, "absmc._native.Loop: no buffer '%s'", b.name);
+      return false;
     }
     if (obj == Py_None) continue;
     Py_buffer& view = (*self->views)[k];
     if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) != 0)
-      return -1;  // loop_dealloc releases what was taken
+      return false;  // loop_dealloc releases what was taken
     (*self->held)[k] = true;
     if (!holds(view, b.code)) {
-      PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop: buffer '%s' has the wrong type",
+      PyErr_Format(PyExc_ValueError, "absmc._native.Loop: buffer '%s' has the wrong type",
                    b.name);
-      return -1;
+      return false;
     }
     self->buf[k] = view.buf;
     self->len[k] = view.len / view.itemsize;
   }
+  return true;
+}
+
+// Loop(step, plant, buffers, sizes, velocity_bound, dt): ``plant`` as loop_take_plant takes it;
+// ``buffers`` a dict of every LOOP_BUFFERS name of that plant (no other); ``sizes`` (rows,
+// substeps, feed_applied, limited, cs_applied, ss_fault): samples recorded, the plant's steps
+// per period, whether the observer takes the applied τ after a clipped period, whether the
+// plant limits τ, and the indices of the applied-torque flag in cs and of the fault in ss;
+// ``dt`` the control period h [s].
+int loop_init(LoopObject* self, PyObject* args, PyObject*) {
+  PyObject *step_o, *plant_o, *buffers_o;
+  Py_ssize_t rows, substeps, cs_applied, ss_fault;
+  int feed, limited;
+  double bound, dt;
+  if (!PyArg_ParseTuple(args, "O!OO!(nnppnn)dd", &StepType, &step_o, &plant_o, &PyDict_Type,
+                        &buffers_o, &rows, &substeps, &feed, &limited, &cs_applied, &ss_fault,
+                        &bound, &dt))
+    return -1;
+  if (self->step != nullptr) {
+    PyErr_SetString(PyExc_TypeError, "absmc._native.Loop is initialised once");
+    return -1;
+  }
+  auto* step = reinterpret_cast<StepObject*>(step_o);
+  if (step->owner == nullptr || rows < 2 || substeps < 1) {
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: an uninitialised Step or bad sizes");
+    return -1;
+  }
+  Py_INCREF(step_o);
+  self->step = step;
+  if (!loop_take_plant(self, plant_o) || !loop_take_buffers(self, buffers_o)) return -1;
   const Model& model = *step->owner->model;
   self->nq = model.nq;
   self->nv = model.nv;
@@ -1119,12 +1233,15 @@ int loop_init(MujocoLoopObject* self, PyObject* args, PyObject*) {
   self->feed_applied = feed != 0;
   self->limited = limited != 0;
   self->velocity_bound = bound;
-  return loop_check(self) ? 0 : -1;
+  self->dt = dt;
+  const bool ok = loop_check_common(self) &&
+                  (self->plant == RK4 ? loop_check_rk4(self) : loop_check_mujoco(self));
+  return ok ? 0 : -1;
 }
 
 // τ through the ctrl, force and actuator-force ranges into ``out``; whether any clipped
 // (MujocoPlant._chain). Unclipped, ``out`` is τ itself.
-bool loop_saturate(const MujocoLoopObject* self, const double* tau, double* out) {
+bool mujoco_saturate(const LoopObject* self, const double* tau, double* out) {
   const Py_ssize_t nv = self->nv;
   const double *inv = loop_buf<double>(self, L_INV_SCALE), *gain = loop_buf<double>(self, L_GAIN),
                *gear = loop_buf<double>(self, L_GEAR);
@@ -1151,7 +1268,7 @@ bool loop_saturate(const MujocoLoopObject* self, const double* tau, double* out)
 // The plant's state from MuJoCo's (qpos, qvel) (MujocoPlant._read_state) and whether it is
 // good: no MuJoCo warning counted, finite, every |q̇_i| within the bound (MujocoPlant._check's
 // tests).
-bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
+bool mujoco_read_state(const LoopObject* self, double* q, double* v) {
   const double *qpos = loop_buf<double>(self, L_QPOS), *qvel = loop_buf<double>(self, L_QVEL);
   const std::int64_t *plain_q = loop_buf<std::int64_t>(self, L_PLAIN_Q),
                      *plain_adr = loop_buf<std::int64_t>(self, L_PLAIN_ADR),
@@ -1176,8 +1293,88 @@ bool loop_read_state(const MujocoLoopObject* self, double* q, double* v) {
   return ok;
 }
 
+// MuJoCo's period k under τ (MujocoPlant.advance): the ranges, the torque and disturbance into
+// qfrc_applied or ctrl, the steps, the state read back into (q, q̇) and checked, the applied τ
+// into ``applied`` (what MuJoCo applied, read back, for the actuated joints). DONE, BAD_PERIOD
+// or MUJOCO_ERROR (LoopStop); ``saturated``: whether the ranges clipped τ. ``commanded`` and
+// ``force``: scratch of nv values each.
+int mujoco_period(LoopObject* self, Py_ssize_t k, const double* tau, double* q, double* v,
+                  double* applied, bool* saturated, double* commanded, double* force) {
+  const Py_ssize_t nv = self->nv, ns = self->substeps;
+  double *qfrc = loop_buf<double>(self, L_QFRC_APPLIED), *ctrl = loop_buf<double>(self, L_CTRL);
+  const double* qfrc_actuator = loop_buf<double>(self, L_QFRC_ACTUATOR);
+  const std::int64_t *dof = loop_buf<std::int64_t>(self, L_DOF),
+                     *motor_joint = loop_buf<std::int64_t>(self, L_MOTOR_JOINT),
+                     *motor_ctrl = loop_buf<std::int64_t>(self, L_MOTOR_CTRL);
+  const double *inv = loop_buf<double>(self, L_INV_SCALE),
+               *d_mean = loop_buf<double>(self, L_D_MEAN);
+  *saturated = self->limited && mujoco_saturate(self, tau, commanded);
+  const double* out = *saturated ? commanded : tau;
+  std::copy(out, out + nv, force);
+  for (Py_ssize_t j = 0; j < self->n_motor; ++j) {
+    const std::int64_t i = motor_joint[j];
+    ctrl[motor_ctrl[j]] = out[i] * inv[i];
+    force[i] = 0.0;
+  }
+  bool stepped = true;
+  mj_warned = false;
+  if (d_mean == nullptr) {
+    for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i];
+    stepped = mujoco_steps(self->f, self->m, self->d, static_cast<int>(ns));
+  } else {
+    for (Py_ssize_t s = 0; s < ns && stepped; ++s) {
+      const double* mean = d_mean + (k * ns + s) * nv;
+      for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i] + mean[i];
+      stepped = mujoco_steps(self->f, self->m, self->d, 1);
+    }
+  }
+  if (!stepped) return MUJOCO_ERROR;
+  bool good = mujoco_read_state(self, q, v) && !mj_warned;
+  std::copy(out, out + nv, applied);
+  for (Py_ssize_t j = 0; j < self->n_motor; ++j) {  // what MuJoCo applied (MujocoPlant.advance)
+    const std::int64_t i = motor_joint[j];
+    applied[i] = qfrc_actuator[dof[i]];
+    good = good && std::abs(applied[i] - out[i]) <= APPLIED_TOLERANCE * (std::abs(out[i]) + 1.0);
+  }
+  return good ? DONE : BAD_PERIOD;
+}
+
+// The Pinocchio plant's period k under τ (PinocchioPlant.advance): τ clipped at the limits
+// into ``applied``, then `substeps` RK4 steps of h / substeps from (q, q̇) in place, the first
+// taking the sample's disturbance ``d`` (nv, or null), each the time-only part of the run's
+// block. DONE, or BAD_PERIOD at the first step whose state is bad (that state left in q, q̇).
+int rk4_period(LoopObject* self, Py_ssize_t k, const double* tau, const double* d, double* q,
+               double* v, double* applied, bool* saturated) {
+  const Py_ssize_t nv = self->nv, ns = self->substeps;
+  const double* limit = loop_buf<double>(self, L_LIMIT);
+  bool hit = false;
+  for (Py_ssize_t i = 0; limit != nullptr && i < nv; ++i) hit = hit || std::abs(tau[i]) > limit[i];
+  for (Py_ssize_t i = 0; i < nv; ++i)  // np.clip(τ, −limit, limit) where some |τ_i| > limit_i
+    applied[i] = !hit ? tau[i] : (tau[i] < -limit[i] ? -limit[i] : (tau[i] > limit[i] ? limit[i] : tau[i]));
+  *saturated = hit;
+  const double hs = self->dt / static_cast<double>(ns);
+  const double* viscous = loop_buf<double>(self, L_VISCOUS);
+  const double* time = self->block == nullptr ? nullptr
+                       : self->block + (k - self->block_first) * ns * 3 * nv;
+  for (Py_ssize_t s = 0; s < ns; ++s) {
+    if (!rk4_step(self->rk4, q, v, applied, hs, s == 0 ? d : nullptr,
+                  time == nullptr ? nullptr : time + s * 3 * nv, viscous, q, v))
+      return BAD_PERIOD;
+  }
+  return DONE;
+}
+
+// The time-only disturbance at sample k (nv values), or null without one.
+const double* loop_time_part(const LoopObject* self, Py_ssize_t k) {
+  if (self->plant == RK4)
+    return self->block == nullptr ? nullptr
+           : self->block + (k - self->block_first) * self->substeps * 3 * self->nv;
+  const double* d_sample = loop_buf<double>(self, L_D_SAMPLE);
+  return d_sample == nullptr ? nullptr : d_sample + k * self->nv;
+}
+
 // p = M q̇ and β = Cᵀ q̇ − G at the Step's last sample, M from the upper triangle CRBA fills.
-void loop_momentum(const MujocoLoopObject* self, const double* v, double* p, double* beta) {
+void loop_momentum(const LoopObject* self, const double* v, double* p, double* beta) {
   const Data& data = *self->step->data;
   const Py_ssize_t nv = self->nv;
   for (Py_ssize_t i = 0; i < nv; ++i) {
@@ -1191,142 +1388,139 @@ void loop_momentum(const MujocoLoopObject* self, const double* v, double* p, dou
   }
 }
 
-// MujocoLoop.run(k0, k1, clipped) -> (k, stop, clipped, violations, saturated): samples and
-// periods k0 … k1 − 1, from the plant's state buffers. ``stop`` (LoopStop) says where k is:
-// DONE, k = k1; PYTHON_SAMPLE, sample k is for the Python loop (the Step refused it, nothing
-// of it committed); FAULTED, sample k recorded and the safety layer faulted; BAD_PERIOD,
-// period k ran but its end state is bad or MuJoCo warned in it (the state in the plant's
-// buffers) or an actuator's torque (read back) is not the one sent; MUJOCO_ERROR, MuJoCo
-// stopped in period k
-// (MujocoLoop.error says why); BAD_TORQUE, the Step committed a non-finite τ at sample k.
-// ``clipped``: whether the last period clipped τ and the observer takes the applied τ;
-// ``violations``: clipped periods among those run; ``saturated``: whether the last one clipped.
-PyObject* loop_run(MujocoLoopObject* self, PyObject* const* args, Py_ssize_t nargs) {
+// Sample k: the state recorded, the controller's Step (on the applied τ after a clipped
+// period), its τ, d̂, D̂ and the momentum terms recorded, and the sample's disturbance (the
+// kernels.add_forcing sum at τ = 0) into ``d`` and its record. DONE, or PYTHON_SAMPLE (the
+// Step refused the sample: nothing of it committed), BAD_TORQUE or FAULTED (LoopStop).
+int loop_sample(LoopObject* self, Py_ssize_t k, bool clipped, double* d) {
+  const Py_ssize_t nq = self->nq, nv = self->nv;
+  const double *q = loop_buf<double>(self, L_PLANT_Q), *v = loop_buf<double>(self, L_PLANT_V);
+  const double* tau = loop_buf<double>(self, L_TAU);
+  double* cs = loop_buf<double>(self, L_CS);
+  std::copy(q, q + nq, loop_buf<double>(self, L_REC_Q) + k * nq);
+  std::copy(v, v + nv, loop_buf<double>(self, L_REC_V) + k * nv);
+  if (clipped) {  // the observer takes what was applied (docs/design.md §9)
+    const double* applied = loop_buf<double>(self, L_PLANT_APPLIED);
+    std::copy(applied, applied + nv, loop_buf<double>(self, L_APPLIED_IN));
+    cs[self->cs_applied] = 1.0;
+  }
+  const std::int64_t status = step_compute(
+      self->step, q, v, loop_buf<double>(self, L_Q_REF) + k * nq,
+      loop_buf<double>(self, L_V_REF) + k * nv, loop_buf<double>(self, L_A_REF) + k * nv);
+  if (status != 0) {
+    cs[self->cs_applied] = 0.0;  // as refused(): the Python loop gives it again
+    return PYTHON_SAMPLE;
+  }
+  double tt = 0.0;
+  for (Py_ssize_t i = 0; i < nv; ++i) tt += tau[i] * tau[i];
+  std::copy(tau, tau + nv, loop_buf<double>(self, L_REC_TAU) + k * nv);
+  if (double* rec_d = loop_buf<double>(self, L_REC_D)) {
+    const double *viscous = loop_buf<double>(self, L_VISCOUS), *dt = loop_time_part(self, k);
+    for (Py_ssize_t i = 0; i < nv; ++i)
+      rec_d[k * nv + i] = d[i] = 0.0 + (dt != nullptr ? dt[i] : 0.0) - viscous[i] * v[i];
+  }
+  if (const double* dh = loop_buf<double>(self, L_DHAT))
+    std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT) + k * nv);
+  if (const double* dh = loop_buf<double>(self, L_DHAT2))
+    std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT2) + k * nv);
+  if (double* p = loop_buf<double>(self, L_REC_P))
+    loop_momentum(self, v, p + k * nv, loop_buf<double>(self, L_REC_BETA) + k * nv);
+  if (!std::isfinite(tt)) return BAD_TORQUE;
+  if (loop_buf<double>(self, L_SS)[self->ss_fault] != 0.0) return FAULTED;  // the run ends
+  return DONE;
+}
+
+// run()'s optional block argument: the Pinocchio plant's time-only disturbance (periods
+// ``first`` … first + n − 1, substeps, 3, nv) covering periods k0 … k1 − 1, or None. False
+// with a Python error set when it does not fit.
+bool loop_take_block(LoopObject* self, Buffer& block, PyObject* obj, PyObject* first_o,
+                     Py_ssize_t k0, Py_ssize_t k1) {
+  self->block = nullptr;
+  if (obj == Py_None) return true;
+  const Py_ssize_t first = PyLong_AsSsize_t(first_o), unit = self->substeps * 3 * self->nv;
+  if (first == -1 && PyErr_Occurred()) return false;
+  const Py_ssize_t n = k1 - first;
+  if (self->plant != RK4 || first < 0 || first > k0 || !block.take(obj, n * unit) ||
+      loop_buf<double>(self, L_VISCOUS) == nullptr) {
+    // a longer block is refused by take(): Python passes it cut to the run
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop.run: the disturbance block does not "
+                    "cover the periods (Pinocchio plant, with a disturbance, only)");
+    return false;
+  }
+  self->block = block.doubles();
+  self->block_first = first;
+  self->block_n = n;
+  return true;
+}
+
+// Loop.run(k0, k1, clipped[, block, first]) -> (k, stop, clipped, violations, saturated):
+// samples and periods k0 … k1 − 1, from the plant's state buffers. ``stop`` (LoopStop) says
+// where k is: DONE, k = k1; PYTHON_SAMPLE, sample k is for the Python loop (the Step refused
+// it, nothing of it committed); FAULTED, sample k recorded and the safety layer faulted;
+// BAD_PERIOD, period k ran (or its RK4 step went bad) but its end state is bad, or MuJoCo
+// warned in it, or an actuator's torque (read back) is not the one sent (the state in the
+// plant's buffers); MUJOCO_ERROR, MuJoCo stopped in period k (Loop.error says why);
+// BAD_TORQUE, the Step committed a non-finite τ at sample k. ``clipped``: whether the last
+// period clipped τ and the observer takes the applied τ; ``violations``: clipped periods
+// among those run; ``saturated``: whether the last one clipped. ``block`` and ``first``: the
+// Pinocchio plant's time-only disturbance (loop_take_block), when it has one.
+PyObject* loop_run(LoopObject* self, PyObject* const* args, Py_ssize_t nargs) {
   if (self->step == nullptr) {
-    PyErr_SetString(PyExc_ValueError, "absmc._native.MujocoLoop was not initialised");
+    PyErr_SetString(PyExc_ValueError, "absmc._native.Loop was not initialised");
     return nullptr;
   }
-  if (nargs != 3) {
-    PyErr_SetString(PyExc_TypeError, "run(k0, k1, clipped) takes 3 arguments");
+  if (nargs != 3 && nargs != 5) {
+    PyErr_SetString(PyExc_TypeError, "run(k0, k1, clipped[, block, first]) takes 3 or 5 "
+                    "arguments");
     return nullptr;
   }
   const Py_ssize_t k0 = PyLong_AsSsize_t(args[0]), k1 = PyLong_AsSsize_t(args[1]);
   const int clipped_in = PyObject_IsTrue(args[2]);
   if (PyErr_Occurred() || clipped_in < 0) return nullptr;
   if (k0 < 0 || k1 < k0 || k1 > self->rows - 1) {
-    PyErr_Format(PyExc_ValueError, "absmc._native.MujocoLoop.run: periods %zd to %zd of %zd",
+    PyErr_Format(PyExc_ValueError, "absmc._native.Loop.run: periods %zd to %zd of %zd",
                  k0, k1, self->rows - 1);
     return nullptr;
   }
-  const Py_ssize_t nq = self->nq, nv = self->nv, ns = self->substeps;
+  Buffer block;
+  if (!loop_take_block(self, block, nargs == 5 ? args[3] : Py_None,
+                       nargs == 5 ? args[4] : Py_None, k0, k1))
+    return nullptr;
   double *q = loop_buf<double>(self, L_PLANT_Q), *v = loop_buf<double>(self, L_PLANT_V),
          *applied = loop_buf<double>(self, L_PLANT_APPLIED);
   const double* tau = loop_buf<double>(self, L_TAU);
-  double *cs = loop_buf<double>(self, L_CS), *ss = loop_buf<double>(self, L_SS);
-  double *qfrc = loop_buf<double>(self, L_QFRC_APPLIED), *ctrl = loop_buf<double>(self, L_CTRL);
-  const double* qfrc_actuator = loop_buf<double>(self, L_QFRC_ACTUATOR);
-  const std::int64_t *dof = loop_buf<std::int64_t>(self, L_DOF),
-                     *motor_joint = loop_buf<std::int64_t>(self, L_MOTOR_JOINT),
-                     *motor_ctrl = loop_buf<std::int64_t>(self, L_MOTOR_CTRL);
-  const double *inv = loop_buf<double>(self, L_INV_SCALE),
-               *viscous = loop_buf<double>(self, L_VISCOUS),
-               *d_sample = loop_buf<double>(self, L_D_SAMPLE),
-               *d_mean = loop_buf<double>(self, L_D_MEAN);
-  std::vector<double> commanded(nv), force(nv);
+  std::vector<double> d(self->nv), scratch(2 * self->nv);
+  const bool disturbed = loop_buf<double>(self, L_VISCOUS) != nullptr;
   bool clipped = clipped_in != 0, saturated = false;
   Py_ssize_t violations = 0, k = k0;
   int stop = DONE;
   for (; k < k1; ++k) {
-    // the sample: state, controller, records (absmc/simulate.py's loop)
-    std::copy(q, q + nq, loop_buf<double>(self, L_REC_Q) + k * nq);
-    std::copy(v, v + nv, loop_buf<double>(self, L_REC_V) + k * nv);
-    if (clipped) {  // the observer takes what was applied (docs/design.md §9)
-      std::copy(applied, applied + nv, loop_buf<double>(self, L_APPLIED_IN));
-      cs[self->cs_applied] = 1.0;
-    }
-    const std::int64_t status = step_compute(
-        self->step, q, v, loop_buf<double>(self, L_Q_REF) + k * nq,
-        loop_buf<double>(self, L_V_REF) + k * nv, loop_buf<double>(self, L_A_REF) + k * nv);
-    if (status != 0) {
-      cs[self->cs_applied] = 0.0;  // as refused(): the Python loop gives it again
-      stop = PYTHON_SAMPLE;
-      break;
-    }
-    double tt = 0.0;
-    for (Py_ssize_t i = 0; i < nv; ++i) tt += tau[i] * tau[i];
-    std::copy(tau, tau + nv, loop_buf<double>(self, L_REC_TAU) + k * nv);
-    if (double* rec_d = loop_buf<double>(self, L_REC_D)) {  // kernels.add_forcing at τ = 0
-      for (Py_ssize_t i = 0; i < nv; ++i)
-        rec_d[k * nv + i] = 0.0 + (d_sample != nullptr ? d_sample[k * nv + i] : 0.0) -
-                            viscous[i] * v[i];
-    }
-    if (const double* dh = loop_buf<double>(self, L_DHAT))
-      std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT) + k * nv);
-    if (const double* dh = loop_buf<double>(self, L_DHAT2))
-      std::copy(dh, dh + nv, loop_buf<double>(self, L_REC_DHAT2) + k * nv);
-    if (double* p = loop_buf<double>(self, L_REC_P))
-      loop_momentum(self, v, p + k * nv, loop_buf<double>(self, L_REC_BETA) + k * nv);
-    if (!std::isfinite(tt)) {
-      stop = BAD_TORQUE;
-      break;
-    }
-    if (ss[self->ss_fault] != 0.0) {  // the run ends on the fault
-      stop = FAULTED;
-      break;
-    }
-    // the period (MujocoPlant.advance)
-    saturated = self->limited && loop_saturate(self, tau, commanded.data());
-    const double* out = saturated ? commanded.data() : tau;
-    std::copy(out, out + nv, force.begin());
-    for (Py_ssize_t j = 0; j < self->n_motor; ++j) {
-      const std::int64_t i = motor_joint[j];
-      ctrl[motor_ctrl[j]] = out[i] * inv[i];
-      force[i] = 0.0;
-    }
-    bool stepped = true;
-    mj_warned = false;
-    if (d_mean == nullptr) {
-      for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i];
-      stepped = mujoco_steps(self->f, self->m, self->d, static_cast<int>(ns));
-    } else {
-      for (Py_ssize_t s = 0; s < ns && stepped; ++s) {
-        const double* mean = d_mean + (k * ns + s) * nv;
-        for (Py_ssize_t i = 0; i < nv; ++i) qfrc[dof[i]] = force[i] + mean[i];
-        stepped = mujoco_steps(self->f, self->m, self->d, 1);
-      }
-    }
-    if (!stepped) {
-      stop = MUJOCO_ERROR;
-      break;
-    }
-    bool good = loop_read_state(self, q, v) && !mj_warned;
-    std::copy(out, out + nv, applied);
-    for (Py_ssize_t j = 0; j < self->n_motor; ++j) {  // what MuJoCo applied (MujocoPlant.advance)
-      const std::int64_t i = motor_joint[j];
-      applied[i] = qfrc_actuator[dof[i]];
-      good = good && std::abs(applied[i] - out[i]) <= APPLIED_TOLERANCE * (std::abs(out[i]) + 1.0);
-    }
-    if (!good) {
-      stop = BAD_PERIOD;
-      break;
-    }
+    stop = loop_sample(self, k, clipped, d.data());
+    if (stop != DONE) break;
+    stop = self->plant == RK4
+               ? rk4_period(self, k, tau, disturbed ? d.data() : nullptr, q, v, applied,
+                            &saturated)
+               : mujoco_period(self, k, tau, q, v, applied, &saturated, scratch.data(),
+                               scratch.data() + self->nv);
+    if (stop != DONE) break;
     if (self->limited) {
-      std::copy(applied, applied + nv, loop_buf<double>(self, L_REC_APPLIED) + k * nv);
+      std::copy(applied, applied + self->nv, loop_buf<double>(self, L_REC_APPLIED) + k * self->nv);
       violations += saturated;
       clipped = self->feed_applied && saturated;
     }
   }
+  self->block = nullptr;
   return Py_BuildValue("niNnN", k, stop, PyBool_FromLong(clipped), violations,
                        PyBool_FromLong(saturated));
 }
 
-PyObject* loop_error(MujocoLoopObject*, void*) { return PyUnicode_FromString(mj_error_text); }
+PyObject* loop_error(LoopObject*, void*) { return PyUnicode_FromString(mj_error_text); }
 
 PyMethodDef loop_methods[] = {
     {"run", reinterpret_cast<PyCFunction>(reinterpret_cast<void (*)(void)>(loop_run)),
      METH_FASTCALL,
-     "run(k0, k1, clipped) -> (k, stop, clipped, violations, saturated): simulate's periods "
-     "k0 … k1 − 1 on the MuJoCo plant."},
+     "run(k0, k1, clipped[, block, first]) -> (k, stop, clipped, violations, saturated): "
+     "simulate's periods k0 … k1 − 1 on the plant."},
     {nullptr, nullptr, 0, nullptr}};
 
 PyGetSetDef loop_getset[] = {
@@ -1334,7 +1528,7 @@ PyGetSetDef loop_getset[] = {
      "The last MuJoCo error's text (this thread).", nullptr},
     {nullptr, nullptr, nullptr, nullptr, nullptr}};
 
-PyTypeObject MujocoLoopType = {PyVarObject_HEAD_INIT(nullptr, 0)};
+PyTypeObject LoopType = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
 PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "absmc._native",
                          "Pinocchio's passes and a control step kernel in one compiled call.",
@@ -1369,15 +1563,15 @@ PyMODINIT_FUNC PyInit__native(void) {
       !ready_type(PlantType, "absmc._native.Plant",
                   "The simulator's RK4 step with Pinocchio's ABA.", plant_init,
                   plant_dealloc, plant_methods) ||
-      !ready_type(MujocoLoopType, "absmc._native.MujocoLoop",
-                  "simulate()'s periods on a MuJoCo plant, compiled.", loop_init, loop_dealloc,
+      !ready_type(LoopType, "absmc._native.Loop",
+                  "simulate()'s periods on a plant, compiled.", loop_init, loop_dealloc,
                   loop_methods, loop_getset))
     return nullptr;
   PyObject* mod = PyModule_Create(&moduledef);
   if (mod == nullptr) return nullptr;
   const std::pair<const char*, PyTypeObject*> types[] = {
       {"Model", &ModelType}, {"Step", &StepType}, {"Plant", &PlantType},
-      {"MujocoLoop", &MujocoLoopType}};
+      {"Loop", &LoopType}};
   for (const auto& [name, type] : types) {
     Py_INCREF(type);
     if (PyModule_AddObject(mod, name, reinterpret_cast<PyObject*>(type)) < 0) {

@@ -72,9 +72,19 @@ class Forcing:
         """The time-only part at period k's stage times, (substeps, 3, nv); ``None`` if none."""
         if not self.timed:
             return None
+        first, block = self.block(k)
+        return block[k - first]
+
+    def block(self, k: int) -> tuple[int, np.ndarray]:
+        """The sampled block that holds period k: its first period and its time-only part.
+
+        The part is (periods, substeps, 3, nv), C-contiguous, for periods first, first + 1, …
+        (a compiled loop reads a run's periods from it, absmc/plants/pinocchio_loop.py). Only
+        with a time-only term (:attr:`timed`).
+        """
         if self._block is None or not 0 <= k - self._first < len(self._block):
             self._sample_block(k)
-        return self._block[k - self._first]
+        return self._first, self._block
 
     @staticmethod
     def substep_mean(stages: np.ndarray) -> np.ndarray:

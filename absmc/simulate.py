@@ -267,6 +267,8 @@ def _periods(controller: Controller, plant: Plant, run: _Run, progress, feed_app
     n_steps, fast = run.n_steps, run.fast
     every = max(1, (n_steps + 1) // 100)
     k, clipped, violations = 0, False, 0
+    if fast is not None and progress is not None:
+        progress(0.0)  # as the Python loop reports its first sample
     while fast is not None and k < n_steps:
         chunk_end = min(n_steps, k + every)
         k, clipped, added, faulted = fast.run(k, chunk_end, clipped)

@@ -311,6 +311,66 @@ def mujoco_ur5(rounds: int) -> dict:
             "loop": "compiled" if not why_not else f"python ({why_not})"}
 
 
+def pinocchio_ur5(rounds: int) -> dict:
+    """A 10 s UR5 run of ndo_absmc on the Pinocchio plant against its compiled parts, bare [s].
+
+    The run: ``absmc.simulate`` on a :class:`PinocchioPlant` with the track scenario's
+    disturbance and substeps (its compiled loop, absmc/plants/pinocchio_loop.py, when it
+    applies: ``loop`` says). The bare side makes the calls the run is made of, from a
+    Python loop and nothing else: the controller's native step (``native_step.run``) and
+    the plant's native RK4 step (``absmc._native.Plant.step``) ``substeps`` times per
+    period, on the same reference samples. Both are timed in each of ``rounds`` rounds (at
+    most 5); the ratio is the median of the per-round ratios (issue 22: at most 1.3).
+    """
+    from absmc.plants import pinocchio_loop
+    from absmc.track import track_setup
+
+    robot = absmc.load_robot("ur5")
+    setup = track_setup(robot, 0, 10.0)
+    substeps, n = TrackScenario().substeps, 10000
+    q_d, v_d, a_d = setup.reference.sample(1e-3 * np.arange(n + 1), robot.nq, robot.nv)
+
+    def started():
+        ctrl = absmc.NDOABSMC(robot)
+        plant = PinocchioPlant(robot, 1e-3, disturbance=setup.disturbance, substeps=substeps)
+        plant.reset(setup.q0, np.zeros(robot.nv), periods=n)
+        ctrl.reset(setup.q0, np.zeros(robot.nv))
+        return ctrl, plant
+
+    def run():
+        ctrl, plant = started()
+        absmc.simulate(ctrl, setup.reference, duration=10.0, q0=setup.q0, plant=plant)
+
+    def bare():
+        ctrl, plant = started()
+        step, rk4 = ctrl.native_step.run, plant._native.plant.step
+        (q, v), tau = plant._native.out, ctrl.state.tau
+        k, hs = plant._forcing.viscous, 1e-3 / substeps
+        for i in range(n):
+            step(q, v, q_d[i], v_d[i], a_d[i])
+            for _ in range(substeps):
+                rk4(q, v, tau, hs, None, None, k)
+
+    ctrl, plant = started()
+    why_not = pinocchio_loop.why_not(plant, ctrl, False)
+    if plant._native is None or ctrl.native_step is None:
+        return {"skipped": f"absmc._native is not in use ({why_not})"}
+    run()
+    bare()
+    runs, bares = [], []
+    for _ in range(min(rounds, 5)):
+        t0 = time.perf_counter()
+        run()
+        t1 = time.perf_counter()
+        bare()
+        t2 = time.perf_counter()
+        runs.append(t1 - t0)
+        bares.append(t2 - t1)
+    return {"run_s": float(np.median(runs)), "bare_steps_s": float(np.median(bares)),
+            "run_over_bare": float(np.median(np.array(runs) / np.array(bares))),
+            "substeps": substeps, "loop": "compiled" if not why_not else f"python ({why_not})"}
+
+
 def _trial_stepping(config, trial: int) -> float:
     """Trial ``trial``'s compiled stepping [s]: its periods as a loop of the compiled calls.
 
@@ -474,6 +534,8 @@ def main(argv=None) -> None:
         print(json.dumps(results[-1], indent=1), flush=True)
     mj = mujoco_ur5(args.rounds)
     print(f"mujoco: {json.dumps(mj)}", flush=True)
+    pl = pinocchio_ur5(args.rounds)
+    print(f"pinocchio loop: {json.dumps(pl)}", flush=True)
     print("the ndo_absmc step by number of joints (scripts/bench_joints.py):", flush=True)
     joints = bench_joints.main(["--rounds", str(args.rounds)])
     mc = montecarlo_trial(args.rounds)
@@ -484,7 +546,7 @@ def main(argv=None) -> None:
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
            "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
-           "mujoco_ur5": mj, "montecarlo_ur5": mc, "joints": joints}
+           "mujoco_ur5": mj, "pinocchio_ur5": pl, "montecarlo_ur5": mc, "joints": joints}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))
@@ -508,6 +570,12 @@ def main(argv=None) -> None:
         print(f"MuJoCo plant, 10 s UR5 run of ndo_absmc: {mj['run_s']:.2f} s, "
               f"{mj['run_over_bare']:.2f} × the same mj_step calls bare "
               f"({mj['bare_mj_step_s']:.2f} s)")
+    if "skipped" in pl:
+        print(f"Pinocchio plant loop: skipped ({pl['skipped']})")
+    else:
+        print(f"Pinocchio plant, 10 s UR5 run of ndo_absmc ({pl['loop']} loop): "
+              f"{pl['run_s']:.2f} s, {pl['run_over_bare']:.2f} × its native control steps and "
+              f"{pl['substeps']} native RK4 steps per period, bare ({pl['bare_steps_s']:.2f} s)")
     print(f"Monte Carlo trial (ur5, 2 controllers × 5 s): {mc['trial_s']:.2f} s, "
           f"{mc['trial_over_stepping']:.2f} × its compiled stepping ({mc['stepping_s']:.2f} s: "
           "the same periods as a loop of ctrl(...) and plant.advance(τ) alone)")

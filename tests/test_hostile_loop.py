@@ -256,9 +256,19 @@ class Gate:
         return self.step(*args)
 
 
-def _second_call_while_first_waits(ctrl, gate):
+class GatedArray(Gate):
+    """An array-like whose conversion, inside the controller's call, waits until released."""
+
+    def __init__(self, values):
+        super().__init__(lambda: np.array(values, dtype=float))
+
+    def __array__(self, dtype=None, copy=None):
+        return self()
+
+
+def _second_call_while_first_waits(ctrl, gate, first_args=None):
     args = (Q0, np.zeros(2), Q0, np.zeros(2), np.zeros(2))
-    first = threading.Thread(target=ctrl, args=args)
+    first = threading.Thread(target=ctrl, args=args if first_args is None else first_args)
     first.start()
     assert gate.inside.wait(10)
     try:
@@ -276,8 +286,8 @@ def test_a_second_call_during_a_compiled_step_raises(monkeypatch, robot_copy, na
     ctrl = absmc.NDOABSMC(robot_copy("paper"), absmc.Gains.paper())
     ctrl.reset(Q0)
     assert ctrl.path.name != "python"
-    gate = ctrl._run = Gate(ctrl._run)
-    _second_call_while_first_waits(ctrl, gate)
+    gate = GatedArray(Q0)  # q_d as an array-like: converted inside the compiled step's call
+    _second_call_while_first_waits(ctrl, gate, (Q0, np.zeros(2), gate, np.zeros(2), np.zeros(2)))
 
 
 def test_a_second_call_during_a_python_law_raises(paper):

@@ -25,7 +25,7 @@ from absmc.plants.mujoco import MAX_SUBSTEPS, MujocoPlant, MujocoWarning  # noqa
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "mujoco"
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
 ARM3_MAP = {"shoulder": "j1", "elbow": "j2", "wrist": "j3"}
-COMPILED = hasattr(bridge._native, "MujocoLoop")
+COMPILED = hasattr(bridge._native, "Loop")
 LOOPS = [pytest.param(True, id="compiled", marks=pytest.mark.skipif(
     not COMPILED, reason="absmc._native is not built")), pytest.param(False, id="python")]
 

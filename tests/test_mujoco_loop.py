@@ -1,7 +1,7 @@
 """The compiled closed loop on a MuJoCo plant gives the Python loop's numbers, errors and faults.
 
 Each case runs :func:`absmc.simulate` twice on fresh plants: once as it runs (the compiled
-loop, absmc/plants/mujoco_loop.py; checked to be taken), once with the plant's
+loop, absmc/plants/compiled_loop.py and mujoco_loop.py; checked to be taken), once with the plant's
 ``compiled_periods`` switched off (the Python loop of absmc/simulate.py).
 """
 
@@ -21,7 +21,7 @@ from absmc.safety import Safety  # noqa: E402
 from absmc.sensors import Sensor  # noqa: E402
 from absmc.track import track_setup  # noqa: E402
 
-pytestmark = pytest.mark.skipif(not hasattr(bridge._native, "MujocoLoop"),
+pytestmark = pytest.mark.skipif(not hasattr(bridge._native, "Loop"),
                                 reason="absmc._native is not built")
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "mujoco"
@@ -229,23 +229,26 @@ def test_the_loop_refuses_buffers_it_would_write_past(robots):
     rec = {name: np.zeros((rows, robot.nq if name in ("q", "q_ref") else robot.nv))
            for name in ("q", "v", "tau", "tau_applied", "d", "d_hat", "D_hat", "q_ref",
                         "v_ref", "a_ref")}
-    loop = mujoco_loop.CompiledPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
+    loop = mujoco_loop.MujocoPeriods(plant, ctrl, rec, feed_applied=True, momentum=None)
     assert loop.run(0, 10, False)[0] == 10  # as built, it runs
     buffers = loop.buffers
-    args = (ctrl.native_step, mujoco_private.loop_functions(), plant.model, plant.data,
-            mujoco_private.raw_pointers(plant.model, plant.data))
+    args = (ctrl.native_step, (mujoco_private.loop_functions(), plant.model, plant.data,
+                               mujoco_private.raw_pointers(plant.model, plant.data)))
     sizes = (rows, 2, True, False, 0, 0)
+    rest = (1e3, 1e-3)
     for name, bad, says in (("dof", np.array([0, 1, 2, 3, 4, 99]), "index maps"),  # past qvel
                             ("rec_tau", np.zeros((rows - 1, robot.nv)), "'rec_tau' holds"),
                             ("warnings", np.zeros(3), "'warnings' has the wrong type")):
         with pytest.raises(ValueError, match=says):
-            bridge._native.MujocoLoop(*args, {**buffers, name: bad}, sizes, 1e3)
+            bridge._native.Loop(*args, {**buffers, name: bad}, sizes, *rest)
     # by name: a missing buffer and an unknown one are named, whatever the order
     without = {k: v for k, v in reversed(buffers.items()) if k != "gear"}
     with pytest.raises(ValueError, match="no buffer 'gear'"):
-        bridge._native.MujocoLoop(*args, without, sizes, 1e3)
+        bridge._native.Loop(*args, without, sizes, *rest)
     with pytest.raises(ValueError, match="no buffer is named 'gears'"):
-        bridge._native.MujocoLoop(*args, {**without, "gears": buffers["gear"]}, sizes, 1e3)
-    assert bridge._native.MujocoLoop(*args, dict(reversed(buffers.items())), sizes, 1e3)
+        bridge._native.Loop(*args, {**without, "gears": buffers["gear"]}, sizes, *rest)
+    assert bridge._native.Loop(*args, dict(reversed(buffers.items())), sizes, *rest)
+    with pytest.raises(ValueError, match="no buffer is named 'limit'"):  # the other plant's
+        bridge._native.Loop(*args, {**buffers, "limit": None}, sizes, *rest)
     with pytest.raises(ValueError, match="periods"):
         loop.run(5, 11, False)  # past the records

@@ -196,9 +196,9 @@ def test_step_refuses_state_buffers_of_the_wrong_size(robot_copy):
 def test_plant_refuses_buffers_of_the_wrong_size(robot_copy):
     model = robot_copy("kinova").native_model()  # nq = 9, nv = 6
     with pytest.raises(ValueError, match="9 and 6"):
-        bridge.plant_step(model, np.zeros(6), np.zeros(6), 1e3)
+        bridge.native_plant(model, np.zeros(6), np.zeros(6), 1e3)
     q, v = np.zeros(9), np.zeros(6)
-    step = bridge.plant_step(model, q, v, 1e3)
+    step = bridge.native_plant(model, q, v, 1e3).step
     q0 = pin.neutral(robot_copy("kinova").model)
     assert step(np.zeros(6), v, v, 1e-3, None, None, None) is None
     assert step(q0, v, v, 1e-3, None, None, None) is True

@@ -194,9 +194,10 @@ def step(native, vector_space: bool, state):
                         state.regressor_buffers())
 
 
-def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):
-    """A bound ``step(q, v, tau, h, d_first, d_time, k) -> ok`` of the simulator's RK4.
+def native_plant(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: float):
+    """The simulator's RK4 step, ``absmc._native.Plant``: ``step(q, v, tau, h, …) -> ok``.
 
+    ``step(q, v, tau, h, d_first, d_time, k)`` takes one RK4 step of h [s]:
     Pinocchio's ABA at the four stages and the stages' arithmetic of the Python plant
     (:mod:`absmc.plants.pinocchio`; q ⊕ dq by ``pin::integrate``); the new q, q̇ land in
     ``q_next`` (nq,) and ``v_next`` (nv,), which may also be the step's q and q̇. The stage
@@ -205,4 +206,4 @@ def plant_step(native, q_next: np.ndarray, v_next: np.ndarray, velocity_bound: f
     (or 0). ``ok``: finite, |q̇_i| ≤ ``velocity_bound``; ``None`` when an input is not a
     C-contiguous float64 array of its size.
     """
-    return _native.Plant(native, q_next, v_next, velocity_bound).step
+    return _native.Plant(native, q_next, v_next, velocity_bound)

@@ -359,8 +359,8 @@ class MujocoPlant(RobotPlant):
 
         if mujoco_loop.why_not(self, controller, sensed):
             return None
-        return mujoco_loop.CompiledPeriods(self, controller, rec, feed_applied=feed_applied,
-                                           momentum=momentum)
+        return mujoco_loop.MujocoPeriods(self, controller, rec, feed_applied=feed_applied,
+                                         momentum=momentum)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ after the plant's ranges (ctrl, force, actuator force); τ itself within them."""

@@ -88,7 +88,11 @@ class PinocchioPlant(RobotPlant):
         self._forcing = (None if self.disturbance_model is None else
                          Forcing(self.disturbance_model, self.dt, self.substeps, self.joint_names,
                                  periods))
-        self._step = _rk4_step(self.robot, self._forcing, self.velocity_bound)
+        self._step, self._native = _rk4_step(self.robot, self._forcing, self.velocity_bound)
+        if self._native is not None:  # the state lives in the native step's result buffers
+            q_next, v_next = self._native.out
+            q_next[:], v_next[:] = self._q, self._v
+            self._q, self._v = q_next, v_next
         # the period's start state, kept where a disturbance is called at each stage (to
         # name it when the state goes bad: docs/design.md §9)
         self._start = (None if self._forcing is None or self._forcing.state is None
@@ -119,6 +123,19 @@ class PinocchioPlant(RobotPlant):
             out[k] = model.inverse_dynamics(q, v, plant.forward_dynamics(q, v, forcing[k]))
         out -= fed
         return out
+
+    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
+                         momentum=None):
+        """The run's periods in one compiled loop (:mod:`absmc.plants.pinocchio_loop`), or None.
+
+        ``None`` when the loop does not apply (:func:`~absmc.plants.pinocchio_loop.why_not`).
+        """
+        from absmc.plants import pinocchio_loop
+
+        if pinocchio_loop.why_not(self, controller, sensed):
+            return None
+        return pinocchio_loop.PinocchioPeriods(self, controller, rec, feed_applied=feed_applied,
+                                               momentum=momentum)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped at the limits; τ itself without limits or when within them."""
@@ -165,40 +182,51 @@ class PinocchioPlant(RobotPlant):
 
 
 def _rk4_step(robot: Robot, forcing: Forcing | None, velocity_bound: float):
-    """``step(q, v, tau, t, h, d_first=None, d_time=None) -> (q, q̇, ok)``: one RK4 step.
+    """(``step(q, v, tau, t, h, d_first=None, d_time=None) -> (q, q̇, ok)``, native or None).
 
     One RK4 step of h [s] from time t [s]; ``ok`` says the new state is finite and within
     the velocity bound. ``d_first`` is the whole d(t, q, q̇) when the caller has it,
     ``d_time`` (3, nv) the time-only part at t, t + h/2 and t + h, or ``None``. The new
-    q, q̇ may be buffers that the next step overwrites (and may take as its q, q̇).
+    q, q̇ may be buffers that the next step overwrites (and may take as its q, q̇). The
+    second item is the native step's :class:`_Native` when the step is one, else ``None``.
     """
     native_model = robot.native_model()
     if native_model is not None and (forcing is None or forcing.state is None):
-        return _native_step(robot, native_model, forcing, velocity_bound)
+        native = _Native(robot, native_model, velocity_bound)
+        return native.step_function(forcing), native
     if robot.is_vector_space:
-        return _vector_step(robot, forcing, velocity_bound)
-    return _manifold_step(robot, forcing, velocity_bound)
+        return _vector_step(robot, forcing, velocity_bound), None
+    return _manifold_step(robot, forcing, velocity_bound), None
 
 
-def _native_step(robot: Robot, native_model, forcing: Forcing | None, velocity_bound: float):
-    """The step as one call of absmc._native (:func:`absmc.compiled.bridge.plant_step`).
+class _Native:
+    """The RK4 step as one call of absmc._native (:func:`absmc.compiled.bridge.native_plant`).
 
     Taken unless the disturbance has terms that depend on the state other than viscous
-    friction (those are Python calls at each stage).
+    friction (those are Python calls at each stage). ``plant`` is the ``absmc._native.Plant``
+    (a compiled loop steps it too: :mod:`absmc.plants.pinocchio_loop`), ``out`` its result
+    buffers q (nq,) and q̇ (nv,).
     """
-    from absmc.compiled import bridge
 
-    q_next, v_next = np.zeros(robot.nq), np.zeros(robot.nv)
-    run = bridge.plant_step(native_model, q_next, v_next, velocity_bound)
-    k = None if forcing is None else forcing.viscous
+    def __init__(self, robot: Robot, native_model, velocity_bound: float):
+        from absmc.compiled import bridge
 
-    def step(q, v, tau, t, h, d_first=None, d_time=None):
-        ok = run(q, v, tau, h, d_first, d_time, k)
-        if ok is None:  # an input of another layout: as contiguous float64 copies
-            ok = run(*(np.ascontiguousarray(x, dtype=float) for x in (q, v, tau)), h,
-                     d_first, None if d_time is None else np.ascontiguousarray(d_time), k)
-        return q_next, v_next, ok
-    return step
+        self.out = np.zeros(robot.nq), np.zeros(robot.nv)
+        self.plant = bridge.native_plant(native_model, *self.out, velocity_bound)
+
+    def step_function(self, forcing: Forcing | None):
+        """The step as :func:`_rk4_step` gives it, into :attr:`out`."""
+        run = self.plant.step
+        q_next, v_next = self.out
+        k = None if forcing is None else forcing.viscous
+
+        def step(q, v, tau, t, h, d_first=None, d_time=None):
+            ok = run(q, v, tau, h, d_first, d_time, k)
+            if ok is None:  # an input of another layout: as contiguous float64 copies
+                ok = run(*(np.ascontiguousarray(x, dtype=float) for x in (q, v, tau)), h,
+                         d_first, None if d_time is None else np.ascontiguousarray(d_time), k)
+            return q_next, v_next, ok
+        return step
 
 
 def _vector_step(robot: Robot, forcing: Forcing | None, bound: float):
