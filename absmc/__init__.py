@@ -40,6 +40,7 @@ from absmc.errors import (
     UnknownRobotError,
 )
 from absmc.gains import Gains
+from absmc.gains_file import read_gains_file, write_gains_file
 from absmc.observers import (
     DisturbanceObserver,
     MomentumObserver,
@@ -50,6 +51,7 @@ from absmc.references import FunctionReference, Reference, SinusoidReference, pa
 from absmc.robot import DynamicsTerms, Robot, load_robot
 from absmc.safety import Safety, SafetyFault
 from absmc.simulate import SimulationResult, simulate
+from absmc.tune import TuneResult, tune  # absmc.tune is the function; its modules: absmc.tune.*
 
 __version__ = "0.1.0"
 
@@ -91,6 +93,7 @@ __all__ = [
     "SinusoidReference",
     "SmoothRandomDisturbance",
     "StepDisturbance",
+    "TuneResult",
     "UnknownRobotError",
     "ViscousFriction",
     "load_robot",
@@ -98,6 +101,9 @@ __all__ = [
     "make_controller",
     "paper_disturbance",
     "paper_reference",
+    "read_gains_file",
     "register",
     "simulate",
+    "tune",
+    "write_gains_file",
 ]

@@ -24,6 +24,9 @@ from absmc.errors import GainsError, ShapeError
 OMEGA_ETA = 3.0
 #: Observer rate of the default-gain rule [rad/s] (:meth:`Gains.for_robot`).
 OMEGA_OBSERVER = 10.0
+#: The tuner's span of a gain no :attr:`LawGains.SEARCH` names: its factor on the default
+#: rule's value is log-uniform in [1/4, 4] (docs/design.md §13.1).
+SEARCH_SPAN = 4.0
 
 _GAIN_DOCS = {
     "c1": "backstepping gain c1 (virtual control α1 = c1 z1) [1/s]",
@@ -50,6 +53,11 @@ class LawGains:
     DOCS: ClassVar[dict[str, str]] = {}
     #: Gains that must be one number for every joint.
     SCALARS: ClassVar[tuple[str, ...]] = ()
+    #: The tuner's search about the default rule (docs/design.md §13.1): gain name → span
+    #: s, its factor on :meth:`for_robot`'s value log-uniform in [1/s, s], one factor for
+    #: all its joints; a gain not named takes :data:`SEARCH_SPAN`; a span of 1 keeps the
+    #: gain at its rule. A law's file names only the gains its law needs to.
+    SEARCH: ClassVar[dict[str, float]] = {}
 
     def __post_init__(self):
         for f in fields(self):
@@ -95,6 +103,46 @@ class LawGains:
                 raise ShapeError(f"gain {f.name} has {value.size} entries but the robot has nv={n}")
             out[f.name] = np.broadcast_to(value, (n,)).copy()
         return out
+
+    @classmethod
+    def search_space(cls, robot=None) -> dict[str, tuple[float, float]]:
+        """The tuner's search (docs/design.md §13.1): each tuned gain's factor bounds.
+
+        Args:
+            robot: The arm; the spans of :attr:`SEARCH` do not depend on it, a law whose
+                search does overrides this.
+
+        Returns:
+            Gain name → (1/s, s), in field order, for every gain whose span s is > 1.
+
+        Raises:
+            GainsError: :attr:`SEARCH` names an unknown gain or a span that is not ≥ 1.
+        """
+        names = [f.name for f in fields(cls)]
+        for name, span in cls.SEARCH.items():
+            if name not in names or not (np.isfinite(span) and span >= 1):
+                raise GainsError(f"{cls.__qualname__}.SEARCH: {name} = {span!r} must name a "
+                                 f"gain ({', '.join(names)}) and a span ≥ 1")
+        spans = {n: float(cls.SEARCH.get(n, SEARCH_SPAN)) for n in names}
+        return {n: (1.0 / s, s) for n, s in spans.items() if s > 1}
+
+    def scaled(self, factors: dict[str, float]) -> LawGains:
+        """A copy with each gain of ``factors`` times its factor, every joint by the same one.
+
+        Raises:
+            GainsError: A factor names no gain, or the result breaks a condition of the
+                gains (validated again, :meth:`check` included).
+        """
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(factors) - names)
+        if unknown:
+            raise GainsError(f"cannot scale unknown gain {unknown[0]!r} of "
+                             f"{type(self).__qualname__}")
+        changes = {}
+        for name, factor in factors.items():
+            value = np.asarray(getattr(self, name), dtype=float) * float(factor)
+            changes[name] = float(value) if value.ndim == 0 else tuple(value.tolist())
+        return self.replace(**changes)
 
     def to_dict(self) -> dict:
         """Plain dict for JSON output."""

@@ -49,6 +49,7 @@ RUN_FILES = frozenset({
     "fig2_tracking.png", "fig3_torques.png", "fig4_observer.png", "fig4_observer_gmo.png",
     "errors.png", "torques.png", "observer.png",
     "trials.csv", "boxplot.png", "summary.json", "feasibility.png",
+    "gains.toml", "study.db", "study.db-journal", "study.png", "tune.json",
 })
 
 #: The manifest of a run folder: JSON ``{"format": 1, "command": ..., "files": [...]}``.
@@ -173,6 +174,33 @@ def writing(out: str | Path | RunFolder, command: str) -> Iterator[RunFolder]:
         return
     with run_folder(out, command) as run:
         yield run
+
+
+def keep_in_place(run: RunFolder, names: tuple[str, ...]) -> dict[str, Path]:
+    """Let ``run`` keep files ``names`` in its output folder itself while it runs.
+
+    ``absmc tune``'s study database must outlive an interrupted run, so it lives in the
+    output folder, not in the staging folder that an interruption deletes. The folder's
+    manifest is written now, listing those names (beside the files of the earlier run it
+    holds, if any), so the next run takes the folder as absmc's; the run's last step
+    still moves its staging folder in, which must then hold a copy of those files.
+
+    Returns:
+        Each name's path in the output folder.
+
+    Raises:
+        OutputError: A name absmc does not write (:data:`RUN_FILES`), or the manifest
+            cannot be written.
+    """
+    unknown = [n for n in names if n not in RUN_FILES]
+    if unknown:
+        raise OutputError(f"absmc {run.command} keeps {', '.join(unknown)} in its output "
+                          "folder, which absmc.output.RUN_FILES does not list")
+    manifest = _read_manifest(run.target, str(run.target))
+    files = sorted(set(manifest["files"] if manifest else ()) | set(names))
+    write_json(run.target / MANIFEST, {"format": MANIFEST_FORMAT, "command": run.command,
+                                       "files": files})
+    return {n: run.target / n for n in names}
 
 
 def _names(entries) -> str:

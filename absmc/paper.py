@@ -31,9 +31,9 @@ from absmc.controllers import (
     controller_label,
     make_controller,
 )
-from absmc.controllers.registry import gains_of
 from absmc.disturbances import paper_disturbance
-from absmc.gains import Gains
+from absmc.gains import Gains, LawGains
+from absmc.gains_file import controller_gains_pairs, gains_for
 from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
 from absmc.observers.momentum import MomentumObserver
 from absmc.observers.ndo import lower_triangular_ones
@@ -103,10 +103,13 @@ class PaperScenario:
             ~1e-12 in q and τ, see tests/test_paper.py, at half the cost).
         q0: Initial configuration [rad].
         seed: Seed of the smooth random part w(t) of the disturbance.
-        gains: Shared gains of the three methods.
+        gains: Shared gains of the three methods (and of the momentum-observer run).
         safety: The safety layer every controller runs behind (:class:`~absmc.Safety`);
             ``None`` (the paper's case): none.
         plant: A MuJoCo plant of the arm; ``None`` (the paper's case): Pinocchio's.
+        controller_gains: Per-controller gains, ``(name, gains)`` pairs (a mapping is
+            taken too, kept as pairs sorted by name), e.g. from a gains file; a controller's
+            entry takes precedence over ``gains`` (:meth:`law_gains`).
     """
 
     duration: float = 10.0
@@ -117,6 +120,20 @@ class PaperScenario:
     gains: Gains = field(default_factory=Gains.paper)
     safety: Safety | None = None
     plant: MujocoSpec | None = None
+    controller_gains: tuple[tuple[str, LawGains], ...] = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "controller_gains", controller_gains_pairs(self.controller_gains))
+
+    def law_gains(self, name: str, robot: Robot) -> LawGains:
+        """The gains controller ``name`` runs with on ``robot``.
+
+        Its entry of :attr:`controller_gains`, else ``gains`` when of its class, else its
+        default rule; :data:`GMO_CONTROLLER` runs with ``gains``.
+        """
+        if name == GMO_CONTROLLER:
+            return self.gains
+        return gains_for(self.controller_gains, name, robot, self.gains)
 
     def to_dict(self) -> dict:
         """The scenario as JSON-ready facts (``safety``, ``plant`` only when not the paper's)."""
@@ -193,7 +210,7 @@ def paper_controller(name: str, robot: Robot, scenario: PaperScenario) -> Contro
         ConfigurationError: Unknown name.
     """
     if name != GMO_CONTROLLER:
-        return make_controller(name, robot, scenario.gains, scenario.dt,
+        return make_controller(name, robot, scenario.law_gains(name, robot), scenario.dt,
                                safety=scenario.safety)
     observer = MomentumObserver(scenario_momentum_gain(scenario), scenario.dt)
     ctrl = NDOABSMC(robot, scenario.gains, scenario.dt, observer=observer,
@@ -206,7 +223,7 @@ def run_paper(scenario: PaperScenario | None = None,
               controllers: tuple[str, ...] = PAPER_CONTROLLERS,
               progress: Callable[[str, float], None] | None = None
               ) -> dict[str, SimulationResult]:
-    """Run each controller on the paper's scenario with the same gains.
+    """Run each controller on the paper's scenario with :meth:`PaperScenario.law_gains`.
 
     Args:
         scenario: The scenario; the paper's by default.
@@ -256,8 +273,7 @@ def metrics_document(scenario: PaperScenario, results: dict[str, SimulationResul
     controllers = {}
     robot = Robot.paper()
     for name, res in results.items():
-        entry = {"gains": (scenario.gains if name == GMO_CONTROLLER
-                           else gains_of(name, robot, scenario.gains)).to_dict()}
+        entry = {"gains": scenario.law_gains(name, robot).to_dict()}
         if name in metrics:
             entry.update(metrics[name].to_dict())
         entry["paper_reported"] = PAPER_REPORTED.get(name)
@@ -331,9 +347,7 @@ def _compare(ours: list[float], theirs: list[float], ok: list[bool] | None = Non
 def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
                      switching_margin: np.ndarray) -> list[str]:
     """One sentence per difference between the paper's numbers and ours."""
-    g = scenario.gains
-    lam = np.atleast_1d(g.lam)
-    K = np.atleast_1d(np.asarray(g.delta) * np.asarray(g.gamma))
+    own = dict(scenario.controller_gains)
     notes = []
     for name, m in metrics.items():
         p = PAPER_REPORTED.get(name)
@@ -341,6 +355,10 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
         if p is None:
             notes.append(_momentum_observer_note(scenario, metrics, name, label))
             continue
+        g = own.get(name, scenario.gains)  # a method of the paper's: a Gains
+        lam = np.atleast_1d(g.lam)
+        K = np.atleast_1d(np.asarray(g.delta) * np.asarray(g.gamma))
+        which = "with this method's gains" if own else "for all three methods"
         pos = _compare(m.settling_time_s, p["settling_time_s"], m.settled)
         vel = _compare(m.velocity_settling_time_s, p["velocity_settling_time_s"],
                        m.velocity_settled)
@@ -348,9 +366,9 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
         notes.append(
             f"- **{label}, position settling** ({_settle_cell(m, False)} s vs the paper's "
             f"{_pair(p['settling_time_s'], '{:.1f}')} s): {pos}. The paper does not give c1, k1, "
-            f"γ or δ; ours put the sliding surface at λ = c1 + k1 = {lam[0]:g} 1/s (a 0.1 s "
-            "error time constant) for all three methods, so every method settles as fast as "
-            "that surface allows once it slides."
+            f"γ or δ; ours put the sliding surface at λ = c1 + k1 = {lam[0]:g} 1/s (a "
+            f"{1 / lam[0]:.3g} s error time constant) {which}, so every method settles as "
+            "fast as that surface allows once it slides."
         )
         if not all(m.velocity_settled):
             why = (f"with sgn(s) at 1 kHz the velocity error chatters by about δγ·h = "
@@ -413,6 +431,10 @@ def comparison_markdown(scenario: PaperScenario, metrics: dict[str, Metrics],
                 "the NDO's ε)")
     else:
         same = "Same gains for all three methods"
+    if scenario.controller_gains:
+        same = (f"Each method's own gains for {', '.join(dict(scenario.controller_gains))} "
+                "(from a gains file; every method's are in metrics.json), for the others "
+                "the shared gains")
     lines = [
         "# absmc paper: the paper's reported numbers and ours",
         "",

@@ -31,10 +31,10 @@ import numpy as np
 
 from absmc import figures
 from absmc.controllers import CONTROLLERS, make_controller
-from absmc.controllers.registry import gains_of
 from absmc.disturbances import Disturbance, paper_disturbance
 from absmc.errors import ConfigurationError, ReferenceLimitError
-from absmc.gains import Gains
+from absmc.gains import Gains, LawGains
+from absmc.gains_file import controller_gains_pairs, gains_for
 from absmc.metrics import SETTLING_FRACTION, Metrics, compute_metrics
 from absmc.output import (
     RunFolder,
@@ -168,6 +168,11 @@ class TrackScenario:
         trajectory: A reference of the user's, followed from rest at ``robot.q_home``
             instead of the sinusoids; ``None``: the sinusoids.
         plant: A MuJoCo plant (:class:`MujocoSpec`); ``None``: Pinocchio's.
+        controller_gains: Per-controller gains, ``(name, gains)`` pairs (a mapping is
+            taken too, kept as pairs sorted by name), e.g. from a gains file
+            (:func:`absmc.read_gains_file`); a controller's entry takes precedence over
+            ``gains``, a controller without one runs with ``gains`` or its default rule
+            (:meth:`law_gains`).
     """
 
     duration: float = 10.0
@@ -183,8 +188,10 @@ class TrackScenario:
     safety: Safety | None = None
     trajectory: Reference | None = None
     plant: MujocoSpec | None = None
+    controller_gains: tuple[tuple[str, LawGains], ...] = ()
 
     def __post_init__(self):
+        object.__setattr__(self, "controller_gains", controller_gains_pairs(self.controller_gains))
         unknown = [c for c in self.controllers if c not in CONTROLLERS]
         if unknown or not self.controllers:
             raise ConfigurationError(f"unknown controller {unknown[0] if unknown else ''!r}; "
@@ -207,6 +214,15 @@ class TrackScenario:
     def plant_name(self) -> str:
         """Which plant runs: ``pinocchio`` or :meth:`MujocoSpec.describe`."""
         return "pinocchio" if self.plant is None else self.plant.describe()
+
+    def law_gains(self, name: str, robot: Robot, shared: LawGains | None = None) -> LawGains:
+        """The gains controller ``name`` runs with on ``robot``.
+
+        Its entry of :attr:`controller_gains`, else ``shared`` (``gains``, or
+        :meth:`Gains.for_robot` when ``None``) when of its class, else its default rule.
+        """
+        shared = shared or self.gains or Gains.for_robot(robot)
+        return gains_for(self.controller_gains, name, robot, shared)
 
 
 def _joint_slices(robot: Robot):
@@ -360,7 +376,9 @@ def run_track(robot: Robot, scenario: TrackScenario,
               ) -> tuple[TrackSetup, Gains, dict[str, SimulationResult]]:
     """Run each controller of the scenario on ``robot`` (plant: :func:`scenario_plant`).
 
-    Each controller runs behind ``scenario.safety``; a run the layer faults ends at the fault
+    Each controller runs with :meth:`TrackScenario.law_gains` (its entry of
+    ``controller_gains``, else the shared gains returned, else its default rule) and
+    behind ``scenario.safety``; a run the layer faults ends at the fault
     (its result's ``info["safety_fault"]``). Warns (EffortLimitWarning) once if some joints
     have no effort limit. A MuJoCo plant is built afresh for each controller; ``notes``
     gets its :attr:`~absmc.plants.mujoco.MujocoPlant.notes` once, one line per call.
@@ -382,7 +400,8 @@ def run_track(robot: Robot, scenario: TrackScenario,
                       "tracking loss there", EffortLimitWarning, stacklevel=2)
     results = {}
     for i, name in enumerate(scenario.controllers):
-        ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
+        ctrl = make_controller(name, robot, scenario.law_gains(name, robot, gains), scenario.dt,
+                               safety=scenario.safety)
         report = None if progress is None else (lambda f, n=name: progress(n, f))
         if scenario.plant is not None:
             plant = scenario_plant(robot, scenario, setup)
@@ -567,7 +586,7 @@ def _write_track_files(out: Path, robot: Robot, scenario: TrackScenario, setup: 
     paths["summary.md"] = write_text(out / "summary.md", "\n".join(summary))
     controllers = {}
     for name, res in results.items():
-        entry = {"gains": gains_of(name, robot, gains).to_dict()}
+        entry = {"gains": scenario.law_gains(name, robot, gains).to_dict()}
         if name in metrics:
             entry.update(metrics[name].to_dict())
         entry["torque_limit_violations"] = res.torque_limit_violations

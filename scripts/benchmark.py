@@ -11,6 +11,8 @@ For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
 (b') (b)/(a) for nv = 2, 6, 7, 14 and 32 (scripts/bench_joints.py, held and moving);
 (e) one trial of ``absmc montecarlo ur5`` against its compiled stepping, and a sweep of
     ``--sweep-trials`` trials on the two local workers against trials × stepping ÷ workers;
+(f) the tuner's own overhead (Optuna + Dask bookkeeping) over its trials' cost, from one
+    ``absmc tune ur5`` study on two warm local workers (``--tune 0`` skips it);
 
 with the ratios (b)/(a) and (c)/(the plant's ABA calls, bare), the plain NumPy step of
 tests/reference_impl.py when it is importable, numba's import and compile costs, and the
@@ -463,6 +465,40 @@ def montecarlo_sweep(trials: int, stepping_s: float, workers: int = 2) -> dict:
             "load_average_before_after": [load_before, os.getloadavg()[0]]}
 
 
+def tune_overhead(budget: int = 16, trials: int = 4, workers: int = 2) -> dict:
+    """The tuner's own cost (Optuna + Dask bookkeeping) against its trials' (docs/design.md §13.3).
+
+    ``absmc tune ur5 --controller ndo_absmc`` of ``budget`` candidates × ``trials`` 3 s
+    trials on a local cluster of ``workers`` warmed by a first, tiny tune (worker start and
+    warm-up are not the tuner's). From the study's times (:class:`absmc.tune.study.
+    StudyTimes`): its wall time against the trials' own run time summed over the workers ÷
+    workers (the floor: every worker busy with a trial all along); the overhead is the
+    excess, split into the client's time in Optuna (sampler, SQLite record) and the rest
+    (Dask: scheduling, transfers, each batch's last trials running alone).
+    """
+    import tempfile
+
+    from absmc.cluster import local_cluster
+
+    cluster = local_cluster()
+    try:
+        cluster.scale(workers)
+        with tempfile.TemporaryDirectory() as tmp:
+            absmc.tune("ur5", "ndo_absmc", budget=1, trials=workers, out=Path(tmp) / "warm",
+                       scheduler=cluster.scheduler_address)
+            result = absmc.tune("ur5", "ndo_absmc", budget=budget, trials=trials,
+                                out=Path(tmp) / "tune", scheduler=cluster.scheduler_address)
+    finally:
+        cluster.close()
+    t = result.times
+    floor = t.trials / workers
+    return {"budget": budget, "trials": trials, "workers": workers,
+            "study_s": t.sampler + t.cluster, "trials_s": t.trials, "floor_s": floor,
+            "optuna_over_trials": t.sampler / floor,
+            "dask_over_trials": (t.cluster - floor) / floor,
+            "overhead_over_trials": (t.sampler + t.cluster - floor) / floor}
+
+
 def startup_costs() -> dict:
     """``import absmc``, and a first controller's first step, numba's cache warm and cold [s]."""
     code = ("import time; t0 = time.perf_counter(); import absmc; t1 = time.perf_counter(); "
@@ -527,6 +563,8 @@ def main(argv=None) -> None:
     parser.add_argument("--rounds", type=int, default=31, help="timing rounds per number")
     parser.add_argument("--sweep-trials", type=int, default=1000,
                         help="trials of the timed absmc montecarlo ur5 sweep (0: none)")
+    parser.add_argument("--tune", type=int, default=1,
+                        help="1: time the tuner's overhead (absmc tune ur5); 0: do not")
     args = parser.parse_args(argv)
     results = []
     for name in ROBOTS:
@@ -542,11 +580,13 @@ def main(argv=None) -> None:
     if args.sweep_trials:
         mc["sweep"] = montecarlo_sweep(args.sweep_trials, mc["stepping_s"])
     print(f"montecarlo: {json.dumps(mc)}", flush=True)
+    tune = tune_overhead() if args.tune else None
     startup = startup_costs()
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
            "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
-           "mujoco_ur5": mj, "pinocchio_ur5": pl, "montecarlo_ur5": mc, "joints": joints}
+           "mujoco_ur5": mj, "pinocchio_ur5": pl, "montecarlo_ur5": mc, "joints": joints,
+           "tune_ur5": tune}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))
@@ -585,6 +625,13 @@ def main(argv=None) -> None:
               f"{sw['sweep_s']:.0f} s, {sw['sweep_over_floor']:.2f} × the floor "
               f"({sw['floor_s']:.0f} s = trials × stepping ÷ workers), "
               f"{sw['trials_per_s_per_core']:.2f} trials/s per core")
+    if tune is not None:
+        print(f"absmc tune ur5 ({tune['budget']} candidates × {tune['trials']} trials, "
+              f"{tune['workers']} local workers): the tuner's overhead "
+              f"{100 * tune['overhead_over_trials']:.1f} % of its trials' cost (Optuna "
+              f"{100 * tune['optuna_over_trials']:.1f} %, Dask and batching "
+              f"{100 * tune['dask_over_trials']:.1f} %; study {tune['study_s']:.1f} s, "
+              f"trials {tune['trials_s']:.1f} s ÷ {tune['workers']} workers)")
     print(f"startup [s]: {json.dumps(startup)}")
     if "skipped" in rtb:
         print(f"roboticstoolbox-python: skipped ({rtb['skipped']})")

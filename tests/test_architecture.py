@@ -23,8 +23,10 @@ FLOORS = [
     ("absmc.observers", "absmc.forcing"),
     ("absmc.controllers", "absmc.plants"),
     ("absmc.simulate", "absmc.metrics", "absmc.loop"),
-    ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native"),
-    ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info", "absmc.feasibility"),
+    ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native", "absmc.gains_file",
+     "absmc.cluster"),
+    ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info", "absmc.feasibility",
+     "absmc.tune"),
     ("absmc.cli", "absmc"),
 ]
 

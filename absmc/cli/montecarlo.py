@@ -5,10 +5,11 @@ from __future__ import annotations
 import sys
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 from absmc.cli.console import _print_warnings
-from absmc.cli.options import _controller_names, _default_out, _joints, _load
+from absmc.cli.options import _controller_names, _default_out, _file_gains, _joints, _load
 
 
 def _cmd_montecarlo(args) -> int:
@@ -37,8 +38,10 @@ def _cmd_montecarlo(args) -> int:
                   mass_error=config.mass_error)  # validate before starting a cluster
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        _load(args)  # a bad robot fails here, in one line, not in every worker
+        robot = _load(args)  # a bad robot fails here, in one line, not in every worker
+        own = _file_gains(args, robot, controllers)  # read for the robot the workers load
     _print_warnings(caught)
+    config = replace(config, controller_gains=own)
     out = args.out or _default_out(f"montecarlo-{Path(str(args.robot)).stem}")
     with run_folder(out, "montecarlo") as run:  # checked and locked before the runs
         where = args.scheduler or f"a local Dask cluster of {args.workers} processes"

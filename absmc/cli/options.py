@@ -1,4 +1,4 @@
-"""What the commands' shared flags give: the output folder, the robot, the plant."""
+"""What the commands' shared flags give: the output folder, the robot, the plant, the gains."""
 
 from __future__ import annotations
 
@@ -67,6 +67,30 @@ def _plant_spec(args):
     joint_map = parse_joint_map(args.joint_map) if args.joint_map else {}
     return MujocoSpec(Path(args.plant), tuple(joint_map.items()),
                       replace_actuators=args.replace_actuators, mount_fixed=args.mount_fixed)
+
+
+def _file_gains(args, robot, controllers: tuple[str, ...], base=None) -> dict:
+    """``--gains-file``'s gains of the controllers that run, by name (``{}`` without it).
+
+    Read for ``robot`` (:func:`absmc.read_gains_file`, missing gains from ``base`` or the
+    default rule); a table of a controller that does not run is warned of and not used.
+
+    Raises:
+        GainsError: The file cannot be read, or a table, gain or value in it is wrong.
+    """
+    path = getattr(args, "gains_file", None)
+    if path is None:
+        return {}
+    import warnings
+
+    from absmc.gains_file import read_gains_file
+
+    gains = read_gains_file(path, robot, base=base)
+    unused = [name for name in gains if name not in controllers]
+    if unused:
+        warnings.warn(f"gains file {path}: {', '.join(unused)} not run (--controller), "
+                      "its gains not used", UserWarning, stacklevel=2)
+    return {name: law for name, law in gains.items() if name in controllers}
 
 
 def _controller_names(text: str | None, default: tuple[str, ...]) -> tuple[str, ...]:

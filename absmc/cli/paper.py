@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 import warnings
 from pathlib import Path
 
 from absmc.cli.console import _end, _print_warnings, _safety_lines
-from absmc.cli.options import _controller_names, _default_out, _plant_spec
+from absmc.cli.options import _controller_names, _default_out, _file_gains, _plant_spec
 from absmc.cli.safety import _paper_safety
 from absmc.cli.viewer import _replay, _serve
 from absmc.errors import ConfigurationError
@@ -37,6 +38,7 @@ def _cmd_paper(args) -> int:
         run_paper,
         write_paper_outputs,
     )
+    from absmc.robot import Robot
 
     out = args.out or _default_out("paper")
     if args.dt > args.duration:
@@ -51,6 +53,12 @@ def _cmd_paper(args) -> int:
     if unknown:
         raise ConfigurationError(f"unknown controller {unknown[0]!r}; choose from "
                                  f"{', '.join(CONTROLLERS)} or all")
+    if args.gains_file is not None:  # read before the folder is touched
+        with warnings.catch_warnings(record=True) as noted:  # a table of a controller not run
+            warnings.simplefilter("always")
+            own = _file_gains(args, Robot.paper(), controllers, base=scenario.gains)
+        _print_warnings(noted)
+        scenario = dataclasses.replace(scenario, controller_gains=own)
     with run_folder(out, "paper") as run:  # checked and locked before the runs, to the end
         print(f"absmc paper: {len(controllers)} controllers on the paper's 2-link arm, "
               f"{scenario.duration:g} s at {1 / scenario.dt:g} Hz, seed {scenario.seed}"
@@ -61,8 +69,6 @@ def _cmd_paper(args) -> int:
             warnings.simplefilter("always")
             results = run_paper(scenario, controllers, progress=Progress())
         _print_warnings(caught)
-        from absmc.robot import Robot
-
         metrics = paper_metrics(results)
         paths = write_paper_outputs(run, scenario, results, metrics)
         shown = _replay(args, Robot.paper(), results, run)

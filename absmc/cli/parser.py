@@ -20,6 +20,7 @@ from absmc.cli.montecarlo import _cmd_montecarlo
 from absmc.cli.options import DEFAULT_OUT
 from absmc.cli.paper import _cmd_paper
 from absmc.cli.track import _cmd_track
+from absmc.cli.tune import _cmd_tune
 from absmc.controllers import CONTROLLERS
 
 #: Default limits of ``--to`` and ``--waypoints`` moves (velocity: the URDF's limits).
@@ -38,6 +39,15 @@ class _Parser(argparse.ArgumentParser):
 def _controllers() -> str:
     """The registered controllers' names (``absmc.controllers.register``), for a help text."""
     return ", ".join(CONTROLLERS)
+
+
+def _gains_file_argument(p, *, shared: str) -> None:
+    """``--gains-file FILE``: per-controller gains from a gains file (docs/design.md §7.1)."""
+    p.add_argument("--gains-file", type=Path, default=None, metavar="FILE",
+                   help="each controller's gains from a TOML gains file (absmc tune writes "
+                        "one; tables by controller name, per-joint gains by joint name); a "
+                        "gain the file does not give, and a controller without a table, "
+                        f"keep {shared}; a table for a controller not run is warned of")
 
 
 def _viz_arguments(p) -> None:
@@ -172,6 +182,9 @@ def _paper_parser(sub) -> None:
                    help="more controllers after the paper's three, comma-separated, or all: "
                         f"{_controllers()} (each with its own default gains; the paper's "
                         "table is unchanged, their rows below it)")
+    _gains_file_argument(p, shared="the paper's shared gains (their own default rule for "
+                         "the other controllers; the ndo_absmc_gmo run keeps the shared "
+                         "gains)")
     p.add_argument("--plant", choices=("mujoco",), default=None,
                    help="run the arm in MuJoCo (the same URDF) instead of Pinocchio")
     _safety_arguments(p, track=False)
@@ -199,7 +212,10 @@ def _track_parser(sub) -> None:
                    help=f"controller(s), comma-separated, or all: {_controllers()} "
                         "(default: ndo_absmc,absmc)")
     p.add_argument("--gains", default=None,
-                   help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1'")
+                   help="override default gains, e.g. 'eps=50,eta=1:1:1:0.1:0.1:0.1' (the "
+                        "shared gains of smc, absmc, ndo_absmc and smc_boundary; with "
+                        "--gains-file, applied on top of the file's gains for them)")
+    _gains_file_argument(p, shared="the default rule (or --gains)")
     p.add_argument("--seed", type=_seed, default=0,
                    help="seed of the random disturbance (a whole number ≥ 0)")
     p.add_argument("--no-torque-limit", action="store_true",
@@ -234,11 +250,60 @@ def _montecarlo_parser(sub) -> None:
     _realism_arguments(p, mass_error=10.0, q_noise=1e-5, v_noise=1e-4)
     p.add_argument("--controller", default="ndo_absmc,absmc",
                    help=f"controllers, comma-separated, or all: {_controllers()}")
+    _gains_file_argument(p, shared="the default rule")
     p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default: a LocalCluster here)")
     p.add_argument("--workers", type=_positive_int, default=2,
                    help="LocalCluster worker processes (≥ 1)")
     p.set_defaults(func=_cmd_montecarlo)
+
+
+def _tune_parser(sub) -> None:
+    """Add ``absmc tune`` to ``sub``: robot, controller, budget, trials, realism, cluster."""
+    p = sub.add_parser("tune", help="tune a controller's gains over seeded Monte Carlo trials",
+                       description="Optuna searches the controller's gains (factors on its "
+                       "default rule, docs/design.md §13) on the same seeded trials (mass and "
+                       "inertia error, payload, noise, delay, the disturbance) for every "
+                       "candidate, on a Dask cluster; the study lives in the output folder "
+                       "and resumes there. Writes gains.toml (for --gains-file), study.png, "
+                       "summary.md (tuned against the default rule on held-out seeds), "
+                       "tune.json and study.db.")
+    _robot_arguments(p)
+    p.add_argument("--controller", required=True, metavar="NAME",
+                   help=f"the controller to tune: {_controllers()}")
+    p.add_argument("--budget", type=_positive_int, default=40,
+                   help="candidates of the study in all, the same for every controller "
+                        "(default 40; a resumed study counts its earlier ones)")
+    p.add_argument("--trials", type=_positive_int, default=8,
+                   help="Monte Carlo trials per candidate, seeds SEED + i (default 8)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the trials and the sampler")
+    p.add_argument("--sampler", choices=("tpe", "cmaes"), default="tpe",
+                   help="Optuna's seeded TPE (default) or CMA-ES")
+    p.add_argument("--batch", type=_positive_int, default=4,
+                   help="candidates asked at once and run together (default 4)")
+    p.add_argument("--held-out", type=_positive_int, default=None, metavar="N",
+                   help="held-out trials of the comparison, seeds SEED + 10000 + i "
+                        "(default: --trials)")
+    p.add_argument("--duration", type=_positive_float, default=3.0, help="trial length [s]")
+    p.add_argument("--mass-error", type=_non_negative_float, default=None, metavar="PCT",
+                   help="plant bodies' mass and inertia scaled by seeded factors within "
+                        "±PCT %% (default 10; 0 with --plant)")
+    p.add_argument("--q-noise", type=_non_negative_float, default=1e-5, metavar="RAD",
+                   help="std of the position measurement noise [rad] (default 1e-05)")
+    p.add_argument("--v-noise", type=_non_negative_float, default=1e-4, metavar="RAD_S",
+                   help="std of the velocity measurement noise [rad/s] (default 0.0001)")
+    p.add_argument("--payload", type=_non_negative_float, default=0.5, metavar="KG",
+                   help="each trial's payload drawn in [0, KG] [kg] (default 0.5)")
+    p.add_argument("--delay", type=_non_negative_int, default=1, metavar="STEPS",
+                   help="measurement delay in control periods (default 1)")
+    _plant_arguments(p)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}/tune-ROBOT-CONTROLLER)")
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: a LocalCluster here)")
+    p.add_argument("--workers", type=_positive_int, default=2,
+                   help="LocalCluster worker processes (≥ 1)")
+    p.set_defaults(func=_cmd_tune)
 
 
 def _check_parser(sub) -> None:
@@ -283,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     _paper_parser(sub)
     _track_parser(sub)
     _montecarlo_parser(sub)
+    _tune_parser(sub)
     _check_parser(sub)
     _info_parser(sub)
     return parser

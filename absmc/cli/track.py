@@ -8,7 +8,13 @@ import warnings
 from pathlib import Path
 
 from absmc.cli.console import _end, _print_warnings, _safety_lines
-from absmc.cli.options import _controller_names, _default_out, _load, _plant_spec
+from absmc.cli.options import (
+    _controller_names,
+    _default_out,
+    _file_gains,
+    _load,
+    _plant_spec,
+)
 from absmc.cli.safety import _track_safety
 from absmc.cli.trajectory import _check_feasible, _trajectory
 from absmc.cli.viewer import _replay, _serve
@@ -73,8 +79,11 @@ def _track_scenario(args, robot):
 
     controllers = _controller_names(args.controller, ("ndo_absmc", "absmc"))
     gains = Gains.for_robot(robot)
-    if args.gains:
+    file_gains = _file_gains(args, robot, controllers)
+    if args.gains:  # on the shared gains, and on the file's gains of that class
         gains = Gains.parse(args.gains, gains)
+        file_gains = {name: Gains.parse(args.gains, law) if isinstance(law, Gains) else law
+                      for name, law in file_gains.items()}
     sensor = Sensor(q_noise_std=args.q_noise, v_noise_std=args.v_noise,
                     encoder_counts=args.encoder_counts, delay_steps=args.delay,
                     seed=args.seed + 1)
@@ -85,7 +94,7 @@ def _track_scenario(args, robot):
                              torque_limit=not args.no_torque_limit,
                              mass_error=args.mass_error / 100.0, sensor=sensor,
                              safety=_track_safety(args), trajectory=trajectory,
-                             plant=_plant_spec(args))
+                             plant=_plant_spec(args), controller_gains=file_gains)
     sensor.check_run(scenario.duration, scenario.dt)
     if trajectory is not None:
         _check_feasible(robot, scenario, args.allow_infeasible)
@@ -129,7 +138,8 @@ def _rehearse(robot, scenario, setup, gains) -> list[str]:
           f"{scenario.duration:g} s ...", file=sys.stderr, flush=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ctrl = make_controller(name, robot, gains, scenario.dt, safety=scenario.safety)
+        ctrl = make_controller(name, robot, scenario.law_gains(name, robot, gains), scenario.dt,
+                               safety=scenario.safety)
         plant = scenario_plant(robot, scenario, setup)
         if not isinstance(plant, Plant):
             plant = PinocchioPlant(plant or robot.copy(), scenario.dt,

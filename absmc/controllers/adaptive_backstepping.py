@@ -206,6 +206,7 @@ class ABSMC(AdaptiveBacksteppingSMC):
 
     name = "absmc"
     label = "adaptive backstepping SMC"
+    tuned_gains = ("c1", "k1", "gamma", "delta", "eta")  # sgn(s): no ρ; no observer's ε
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  safety: Safety | None = None):

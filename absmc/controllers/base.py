@@ -128,6 +128,10 @@ class Controller(ABC):
     #: The class of its gains (:class:`absmc.Gains` for the paper's three; a law with
     #: gains of its own declares them in its file): made by its ``for_robot`` by default.
     gains_class: type[LawGains] = Gains
+    #: The gains of :attr:`gains_class` the tuner searches (docs/design.md §13.1), or
+    #: ``None``: every gain of its :meth:`~absmc.gains.LawGains.search_space`. A law that
+    #: shares a gains class whose gains it does not all use names the ones it does.
+    tuned_gains: tuple[str, ...] | None = None
     #: Whether the class runs a safety layer (``safety=``): :class:`CompiledController`'s
     #: do, on every path; a plain :class:`Controller` does not.
     supports_safety: bool = False

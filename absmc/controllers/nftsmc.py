@@ -96,6 +96,9 @@ class NFTSMCGains(LawGains):
         "phi": "boundary-layer width φ of sat(s/φ) [rad]",
     }
 
+    #: The powers p1, p2 are the surface's structure (1 < p2 < 2, p1 > p2), not searched.
+    SEARCH: ClassVar[dict[str, float]] = {"p1": 1.0, "p2": 1.0}
+
     alpha: float | tuple[float, ...] = _ALPHA
     beta: float | tuple[float, ...] = _BETA
     p1: float | tuple[float, ...] = P1

@@ -47,6 +47,8 @@ class SlotineLiGains(LawGains):
         "kd": "damping K_D of τ = Y θ̂ − K_D s [N·m·s/rad]",
         "gamma_theta": "adaptation scale γ_θ of Γ = γ_θ diag(|θ₀| + 0.01)² [1/(N·m·rad)]"}
     SCALARS: ClassVar[tuple[str, ...]] = ("gamma_theta",)
+    #: γ_θ is not derived (§12.9): searched over six decades about 1, not two.
+    SEARCH: ClassVar[dict[str, float]] = {"gamma_theta": 1000.0}
 
     lam: float | tuple[float, ...] = 10.0
     kd: float | tuple[float, ...] = 8.0

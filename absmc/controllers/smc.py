@@ -78,4 +78,5 @@ class SMC(CompiledController):
 
     name = "smc"
     label = "conventional SMC"
+    tuned_gains = ("c1", "k1", "gamma", "delta")  # sgn(s): no ρ; no η, no observer's ε
     compiled_law = COMPILED

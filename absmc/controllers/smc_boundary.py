@@ -24,6 +24,7 @@ class SMCBoundary(SMC):
 
     name = "smc_boundary"
     label = "SMC with boundary layer"
+    tuned_gains = ("c1", "k1", "gamma", "delta", "rho")  # no η, no observer's ε
 
     def _configure(self, law_state) -> None:
         """The law's scalar: sat(s/ρ) switching."""
