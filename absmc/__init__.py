@@ -4,6 +4,7 @@ Yang, Li & Tan (SPIE 12506, 2022), for any URDF arm, on Pinocchio.
 """
 
 from absmc import loop
+from absmc.bench import BenchResult, bench  # likewise: absmc.bench is the function
 from absmc.controllers import (
     ABSMC,
     CONTROLLERS,
@@ -62,6 +63,7 @@ __all__ = [
     "SMC",
     "AbsmcError",
     "AdaptiveBacksteppingSMC",
+    "BenchResult",
     "ConcurrentCallError",
     "ConfigurationError",
     "ConstantDisturbance",
@@ -96,6 +98,7 @@ __all__ = [
     "TuneResult",
     "UnknownRobotError",
     "ViscousFriction",
+    "bench",
     "load_robot",
     "loop",
     "make_controller",

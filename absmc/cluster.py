@@ -209,7 +209,8 @@ def _task_on_worker(function: Callable, args: tuple, sweep: str, index: int):
 def run_tasks(client, function: Callable, tasks: Sequence[tuple], *,
               progress: Callable[[int], None] | None = None,
               no_worker_timeout: float = NO_WORKER_TIMEOUT_S,
-              scheduler: str = "of the local cluster", noun: str = "trial"
+              scheduler: str = "of the local cluster", noun: str = "trial",
+              on_result: Callable[[int, object], None] | None = None
               ) -> tuple[list, int]:
     """``function(*task)`` of every task on the cluster: results in order, and the retried.
 
@@ -228,6 +229,8 @@ def run_tasks(client, function: Callable, tasks: Sequence[tuple], *,
         no_worker_timeout: Give up after the cluster has had no worker this long [s].
         scheduler: How errors name the scheduler.
         noun: How errors name a task ("trial").
+        on_result: Called with (task index, result) as each result arrives, before
+            ``progress`` (absmc bench caches each trial's row there).
 
     Returns:
         (results in the order of ``tasks``, tasks that started more than once).
@@ -261,9 +264,11 @@ def run_tasks(client, function: Callable, tasks: Sequence[tuple], *,
             continue
         if future.cancelled():  # the client lost the scheduler and cancelled every future
             raise ClusterError(watch.lost(done))
-        results[index_of[future.key]] = task_result(future, index_of[future.key], scheduler,
-                                                    noun)
+        index = index_of[future.key]
+        results[index] = task_result(future, index, scheduler, noun)
         future.release()
+        if on_result is not None:
+            on_result(index, results[index])
         done += 1
         watch.reset()
         if progress is not None:

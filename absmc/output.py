@@ -41,15 +41,17 @@ os.umask(_UMASK)
 
 
 #: The files an absmc run writes into its output folder (``absmc paper``, ``absmc track``,
-#: ``absmc montecarlo`` and the replay page). A manifest may list these names only, so
-#: absmc never deletes a file of another name. A command that writes a new file name
-#: must add it here.
+#: ``absmc montecarlo``, ``absmc tune``, ``absmc bench`` and the replay page). A manifest
+#: may list these names only, so absmc never deletes a file of another name. A command
+#: that writes a new file name must add it here.
 RUN_FILES = frozenset({
     "metrics.json", "comparison.md", "summary.md", "run.npz", "replay.html",
     "fig2_tracking.png", "fig3_torques.png", "fig4_observer.png", "fig4_observer_gmo.png",
     "errors.png", "torques.png", "observer.png",
     "trials.csv", "boxplot.png", "summary.json", "feasibility.png",
     "gains.toml", "study.db", "study.db-journal", "study.png", "tune.json",
+    "rows.csv", "cache.jsonl", "bench.json",
+    "leaderboard.md", "heatmap.png", "pareto.png", "boxplots.png",
 })
 
 #: The manifest of a run folder: JSON ``{"format": 1, "command": ..., "files": [...]}``.

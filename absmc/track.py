@@ -330,7 +330,7 @@ def check_reference_within_limits(robot: Robot, reference, duration: float, q0=N
         ReferenceLimitError: Names the joint, the value and the limit crossed.
     """
     lo, hi = robot.lower_position_limit, robot.upper_position_limit
-    configs = [reference(t)[0] for t in np.linspace(0.0, duration, samples)]
+    configs = list(reference.sample(np.linspace(0.0, duration, samples), robot.nq, robot.nv)[0])
     if q0 is not None:
         configs.append(np.asarray(q0))
     for name, iq, nq, _iv, _nv, _p in _joint_slices(robot):

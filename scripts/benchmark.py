@@ -13,6 +13,7 @@ For the paper's 2-link arm, the UR5 and the 7-joint xArm7, in one process:
     ``--sweep-trials`` trials on the two local workers against trials × stepping ÷ workers;
 (f) the tuner's own overhead (Optuna + Dask bookkeeping) over its trials' cost, from one
     ``absmc tune ur5`` study on two warm local workers (``--tune 0`` skips it);
+(g) ``absmc bench`` trials of ndo_absmc on the UR5 against their compiled stepping;
 
 with the ratios (b)/(a) and (c)/(the plant's ABA calls, bare), the plain NumPy step of
 tests/reference_impl.py when it is importable, numba's import and compile costs, and the
@@ -431,6 +432,72 @@ def montecarlo_trial(rounds: int) -> dict:
             "periods": 2 * int(round(config.duration / config.dt))}
 
 
+def _cell_stepping(cell) -> float:
+    """An ``absmc bench`` cell's compiled stepping [s]: its periods as a loop of the compiled calls.
+
+    The cell's controller behind its scenario's safety layer, on the cell's plant as the
+    bench builds it (:func:`absmc.bench.trial.prepared`: payload, mass error, friction,
+    the MuJoCo plant's mismatch), the loop calling only ``ctrl(q, q̇, q_d, q̇_d, q̈_d)`` and
+    ``plant.advance(τ)``: no sensor model, no recording, no metrics.
+    """
+    from absmc.bench.trial import prepared
+    from absmc.cluster import worker_robot
+
+    robot = worker_robot(cell.robot)
+    scenario, setup, plant = prepared(cell, robot)
+    if not isinstance(plant, absmc.plants.Plant):
+        plant = PinocchioPlant(plant or robot.copy(), cell.dt, disturbance=setup.disturbance,
+                               substeps=scenario.substeps, torque_limit=scenario.torque_limit)
+    n = int(round(cell.duration / cell.dt))
+    q_d, v_d, a_d = setup.reference.sample(cell.dt * np.arange(n + 1), robot.nq, robot.nv)
+    ctrl = absmc.make_controller(cell.controller, robot, cell.gains, cell.dt,
+                                 safety=scenario.safety)
+    ctrl.reset(setup.q0, np.zeros(robot.nv))
+    plant.reset(setup.q0, np.zeros(robot.nv), periods=n)
+    t0 = time.perf_counter()
+    for k in range(n):
+        plant.advance(ctrl(plant.q, plant.v, q_d[k], v_d[k], a_d[k]))
+    return time.perf_counter() - t0
+
+
+def bench_trial(rounds: int, duration: float | None = None) -> dict:
+    """``absmc bench`` trials of ndo_absmc on the UR5 against their compiled stepping [s].
+
+    Per case (plant, scenario): the trial (:func:`absmc.bench.trial.run_cell`: set-up, the
+    plant, simulate with its recording, the metrics, J) and :func:`_cell_stepping` of the
+    same cell timed one after the other in each of ``rounds`` rounds (3 to 9), seeds 0, 1,
+    …; the ratio is the median of per-round ratios. noise_delay's trial has a sensor
+    model, which simulate runs in its Python loop (absmc.plants.compiled_loop.why_not).
+    """
+    import warnings
+
+    from absmc.bench.grid import DEFAULT_DURATION, make_grid
+    from absmc.bench.run import checked_cells
+    from absmc.bench.trial import run_cell
+
+    warnings.simplefilter("ignore")
+    out = {}
+    for plant, scenario in (("pinocchio", "nominal"), ("mujoco", "nominal"),
+                            ("pinocchio", "rate_limited"), ("pinocchio", "noise_delay")):
+        n = min(max(rounds, 3), 9)
+        grid = make_grid(["ndo_absmc"], ["ur5"], [plant], [scenario], seeds=n + 1,
+                         duration=duration or DEFAULT_DURATION)
+        cells = [c for c, _ in checked_cells(grid)]
+        run_cell(cells[-1])  # warm-up: robot, kernels
+        _cell_stepping(cells[-1])
+        trials, steps = [], []
+        for cell in cells[:n]:
+            t0 = time.perf_counter()
+            run_cell(cell)
+            trials.append(time.perf_counter() - t0)
+            steps.append(_cell_stepping(cell))
+        out[f"{plant}_{scenario}"] = {
+            "trial_s": float(np.median(trials)), "stepping_s": float(np.median(steps)),
+            "trial_over_stepping": float(np.median(np.array(trials) / np.array(steps)))}
+    out["duration_s"] = grid.duration
+    return out
+
+
 def montecarlo_sweep(trials: int, stepping_s: float, workers: int = 2) -> dict:
     """``absmc montecarlo ur5 -n trials`` on a local cluster of ``workers`` against its floor.
 
@@ -580,13 +647,15 @@ def main(argv=None) -> None:
     if args.sweep_trials:
         mc["sweep"] = montecarlo_sweep(args.sweep_trials, mc["stepping_s"])
     print(f"montecarlo: {json.dumps(mc)}", flush=True)
+    bt = bench_trial(args.rounds)
+    print(f"bench: {json.dumps(bt)}", flush=True)
     tune = tune_overhead() if args.tune else None
     startup = startup_costs()
     rtb = rtb_ur5(args.rounds)
     doc = {"pinocchio": pin.__version__, "python": sys.version.split()[0],
            "robots": results, "startup": startup, "roboticstoolbox_ur5": rtb,
            "mujoco_ur5": mj, "pinocchio_ur5": pl, "montecarlo_ur5": mc, "joints": joints,
-           "tune_ur5": tune}
+           "tune_ur5": tune, "bench_trial_ur5": bt}
     Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(results))
@@ -619,6 +688,11 @@ def main(argv=None) -> None:
     print(f"Monte Carlo trial (ur5, 2 controllers × 5 s): {mc['trial_s']:.2f} s, "
           f"{mc['trial_over_stepping']:.2f} × its compiled stepping ({mc['stepping_s']:.2f} s: "
           "the same periods as a loop of ctrl(...) and plant.advance(τ) alone)")
+    for case, b in bt.items():
+        if isinstance(b, dict):
+            print(f"absmc bench trial (ndo_absmc, ur5, {case}, {bt['duration_s']:g} s): "
+                  f"{b['trial_s']:.3f} s, {b['trial_over_stepping']:.2f} × its compiled "
+                  f"stepping ({b['stepping_s']:.3f} s)")
     if "sweep" in mc:
         sw = mc["sweep"]
         print(f"absmc montecarlo ur5 -n {sw['trials']} on {sw['workers']} local workers: "

@@ -26,7 +26,7 @@ FLOORS = [
     ("absmc.figures", "absmc.output", "absmc.viz", "absmc.native", "absmc.gains_file",
      "absmc.cluster"),
     ("absmc.paper", "absmc.track", "absmc.montecarlo", "absmc.info", "absmc.feasibility",
-     "absmc.tune"),
+     "absmc.tune", "absmc.bench"),
     ("absmc.cli", "absmc"),
 ]
 

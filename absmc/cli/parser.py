@@ -14,6 +14,7 @@ from absmc.cli.argtypes import (
     _scheduler,
     _seed,
 )
+from absmc.cli.bench import add_parser as _bench_parser
 from absmc.cli.check import _cmd_check
 from absmc.cli.info import _cmd_info
 from absmc.cli.montecarlo import _cmd_montecarlo
@@ -349,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     _track_parser(sub)
     _montecarlo_parser(sub)
     _tune_parser(sub)
+    _bench_parser(sub)
     _check_parser(sub)
     _info_parser(sub)
     return parser
