@@ -7,10 +7,14 @@ Each is a small object called as ``d(t, q, v)`` that returns an (nv,) array in [
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from absmc.errors import ConfigurationError, NonFiniteError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 def _finite(name: str, value) -> np.ndarray:
@@ -51,7 +55,7 @@ class Disturbance(ABC):
 class SumOfDisturbances(Disturbance):
     """d = d_1 + d_2 + ..."""
 
-    def __init__(self, *terms: Disturbance):
+    def __init__(self, *terms: Disturbance) -> None:
         self.terms: tuple[Disturbance, ...] = ()
         for term in terms:
             self.terms += term.terms if isinstance(term, SumOfDisturbances) else (term,)
@@ -61,14 +65,14 @@ class SumOfDisturbances(Disturbance):
         """Whether every term depends on t alone."""
         return all(term.time_only for term in self.terms)
 
-    def sample(self, times, nv):
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
         """Sum of the terms' samples."""
         out = np.zeros((len(times), nv))
         for term in self.terms:
             out += term.sample(times, nv)
         return out
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Sum of the terms."""
         if not self.terms:
             return np.zeros(np.shape(v))
@@ -81,11 +85,11 @@ class SumOfDisturbances(Disturbance):
 class ViscousFriction(Disturbance):
     """d = −k q̇ (paper §4: k = diag(1.5, 1.5)), k scalar or (nv,) in [N·m·s/rad]."""
 
-    def __init__(self, coefficient):
+    def __init__(self, coefficient: ArrayLike) -> None:
         self.coefficient = _finite("coefficient", coefficient)
         self._minus_k = -self.coefficient
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """−k q̇."""
         return self._minus_k * v
 
@@ -95,28 +99,29 @@ class SinusoidDisturbance(Disturbance):
 
     time_only = True
 
-    def __init__(self, amplitude, omega, phase=0.0):
+    def __init__(self, amplitude: ArrayLike, omega: ArrayLike, phase: ArrayLike = 0.0) -> None:
         self.amplitude = _finite("amplitude", amplitude)
         self.omega = _finite("omega", omega)
         self.phase = _finite("phase", phase)
 
-    def sample(self, times, nv):
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
         """A sin(ω t + φ) at each time, vectorised."""
         arg = self.omega * np.asarray(times, dtype=float)[:, None] + self.phase
         return np.broadcast_to(self.amplitude * np.sin(arg), (len(times), nv)).copy()
 
-    def sample_grid(self, step, k0, n, offsets, nv):
+    def sample_grid(self, step: float, k0: int, n: int, offsets: np.ndarray,
+                    nv: int) -> np.ndarray:
         """A sin(ω t + φ) at t = k·step + δ_m, k0 ≤ k < k0 + n (:func:`sines_on_grid`)."""
         return sines_on_grid(self.amplitude, self.omega, self.phase, step, k0, n, offsets, nv)
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """A sin(ω t + φ)."""
         value = self.amplitude * np.sin(self.omega * t + self.phase)
         return value if value.shape == np.shape(v) else np.broadcast_to(value, np.shape(v)).copy()
 
 
-def sines_on_grid(amplitudes, omegas, phases, step: float, k0: int, n: int,
-                  offsets: np.ndarray, nv: int) -> np.ndarray:
+def sines_on_grid(amplitudes: ArrayLike, omegas: ArrayLike, phases: ArrayLike, step: float,
+                  k0: int, n: int, offsets: np.ndarray, nv: int) -> np.ndarray:
     """Σ_i a_i sin(ω_i t + φ_i) per joint at t = k·step + δ_m, k0 ≤ k < k0 + n: (n, m, nv).
 
     The times of a simulation's stages lie on such a grid (k the period, δ the stage's
@@ -163,14 +168,14 @@ class ConstantDisturbance(Disturbance):
 
     time_only = True
 
-    def __init__(self, value):
+    def __init__(self, value: ArrayLike) -> None:
         self.value = _finite("value", value)
 
-    def sample(self, times, nv):
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
         """D0 at each time."""
         return np.broadcast_to(self.value, (len(times), nv)).astype(float)
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """d0."""
         return np.broadcast_to(self.value, np.shape(v)).astype(float)
 
@@ -180,16 +185,16 @@ class StepDisturbance(Disturbance):
 
     time_only = True
 
-    def __init__(self, value, t0: float):
+    def __init__(self, value: ArrayLike, t0: float) -> None:
         self.value = _finite("value", value)
         self.t0 = float(_finite("t0", t0))
 
-    def sample(self, times, nv):
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
         """D0 at the times ≥ t0, 0 before."""
         on = np.asarray(times, dtype=float)[:, None] >= self.t0
         return np.where(on, np.broadcast_to(self.value, (len(times), nv)), 0.0)
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """d0 after t0."""
         return np.broadcast_to(self.value if t >= self.t0 else 0.0 * self.value,
                                np.shape(v)).astype(float)
@@ -212,7 +217,7 @@ class SmoothRandomDisturbance(Disturbance):
 
     def __init__(self, nv: int, seed: int = 0, n_terms: int = 5,
                  amplitude: tuple[float, float] = (0.0, 0.2),
-                 omega: tuple[float, float] = (0.5, 5.0), scale=1.0):
+                 omega: tuple[float, float] = (0.5, 5.0), scale: ArrayLike = 1.0) -> None:
         if nv < 1 or n_terms < 1:
             raise ConfigurationError(f"need nv ≥ 1 and n_terms ≥ 1, got {nv}, {n_terms}")
         amplitude, omega = _finite("amplitude", amplitude), _finite("omega", omega)
@@ -224,22 +229,23 @@ class SmoothRandomDisturbance(Disturbance):
 
     time_only = True
 
-    def sample(self, times, nv):
+    def sample(self, times: np.ndarray, nv: int) -> np.ndarray:
         """Σ a_i sin(ω_i t + φ_i) per joint at each time, vectorised."""
         arg = self.omegas * np.asarray(times, dtype=float)[:, None, None] + self.phases
         return (self.amplitudes * np.sin(arg)).sum(axis=1)
 
-    def sample_grid(self, step, k0, n, offsets, nv):
+    def sample_grid(self, step: float, k0: int, n: int, offsets: np.ndarray,
+                    nv: int) -> np.ndarray:
         """Σ a_i sin(ω_i t + φ_i) at t = k·step + δ_m, k0 ≤ k < k0 + n (:func:`sines_on_grid`)."""
         return sines_on_grid(self.amplitudes, self.omegas, self.phases, step, k0, n, offsets,
                              nv)
 
-    def __call__(self, t, q, v):
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Σ a_i sin(ω_i t + φ_i) per joint."""
         return (self.amplitudes * np.sin(self.omegas * t + self.phases)).sum(axis=0)
 
 
-def paper_disturbance(seed: int = 0, nv: int = 2, scale=1.0) -> Disturbance:
+def paper_disturbance(seed: int = 0, nv: int = 2, scale: ArrayLike = 1.0) -> Disturbance:
     """docs/design.md §5: d = −1.5 q̇ + 2 sin(t) + w(t) on each joint, w seeded smooth random.
 
     Args:

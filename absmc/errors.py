@@ -22,7 +22,7 @@ class RobotModelError(AbsmcError):
 class UnknownRobotError(RobotModelError):
     """A robot name that is neither shipped with absmc nor in example-robot-data."""
 
-    def __init__(self, name: str, suggestions: list[str]):
+    def __init__(self, name: str, suggestions: list[str]) -> None:
         self.name = name
         self.suggestions = suggestions
         hint = f"; did you mean {', '.join(suggestions)}?" if suggestions else ""
@@ -50,7 +50,7 @@ class NonFiniteTorqueError(NonFiniteError):
         joint: The first joint whose result is not finite.
     """
 
-    def __init__(self, joint: str, controller: str):
+    def __init__(self, joint: str, controller: str) -> None:
         self.joint = joint
         super().__init__(f"{controller}: the control step's result for joint {joint!r} is not "
                          "finite at this measurement (an overflow: is the measured state "
@@ -66,7 +66,7 @@ class ConfigurationError(AbsmcError, ValueError):
 
 
 class ControllerStateError(AbsmcError, RuntimeError):
-    """A controller is used before :meth:`reset`, or from two calls at once."""
+    """A controller is used before :meth:`~absmc.Controller.reset`, or from two calls at once."""
 
 
 class ConcurrentCallError(ControllerStateError):
@@ -85,7 +85,7 @@ class DivergenceError(AbsmcError, RuntimeError):
         joint: Name of the first joint whose state is bad.
     """
 
-    def __init__(self, time: float, joint: str, what: str):
+    def __init__(self, time: float, joint: str, what: str) -> None:
         self.time = time
         self.joint = joint
         super().__init__(f"simulation diverged at t = {time:.4f} s on joint {joint!r}: {what}")
@@ -98,7 +98,7 @@ class PlantError(AbsmcError, RuntimeError):
         time: Simulation time of the period it stopped in, in [s].
     """
 
-    def __init__(self, time: float, what: str):
+    def __init__(self, time: float, what: str) -> None:
         self.time = time
         super().__init__(f"the plant's simulator stopped at t = {time:.4f} s: {what}")
 
@@ -106,7 +106,7 @@ class PlantError(AbsmcError, RuntimeError):
 class ReferenceLimitError(AbsmcError, ValueError):
     """A reference leaves a joint's position limits."""
 
-    def __init__(self, joint: str, value: float, lower: float, upper: float):
+    def __init__(self, joint: str, value: float, lower: float, upper: float) -> None:
         self.joint, self.value, self.lower, self.upper = joint, value, lower, upper
         super().__init__(
             f"reference for joint {joint!r} reaches {value:.4g}, outside its limits "

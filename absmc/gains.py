@@ -14,11 +14,16 @@ is checked per joint when the gains are made.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from absmc.errors import GainsError, ShapeError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 #: Adaptive-loop rate of the default-gain rule [rad/s] (:meth:`Gains.for_robot`).
 OMEGA_ETA = 3.0
@@ -105,7 +110,7 @@ class LawGains:
         return out
 
     @classmethod
-    def search_space(cls, robot=None) -> dict[str, tuple[float, float]]:
+    def search_space(cls, robot: Robot | None = None) -> dict[str, tuple[float, float]]:
         """The tuner's search (docs/design.md §13.1): each tuned gain's factor bounds.
 
         Args:
@@ -149,7 +154,8 @@ class LawGains:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> LawGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> LawGains:
         """The law's default gains for any arm (its rule, in docs/design.md)."""
         raise NotImplementedError(f"{cls.__qualname__} has no default rule")
 
@@ -227,7 +233,8 @@ class Gains(LawGains):
         return float(lam) if lam.ndim == 0 else tuple(lam.tolist())
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> Gains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> Gains:
         """Default gains for any arm, by the rule of docs/design.md §7 (README: "Default gains").
 
         The control law multiplies its acceleration command by M, so c1, k1, γ, δ and ρ

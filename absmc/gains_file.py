@@ -34,6 +34,8 @@ from absmc.gains import LawGains
 from absmc.output import write_atomically
 from absmc.robot import Robot
 
+__all__ = ["MARKER", "gains_text", "parse_gains_text", "read_gains_file", "write_gains_file"]
+
 #: How every gains file begins (its first line); absmc overwrites no file that does not.
 MARKER = "# absmc gains file"
 #: Largest gains file read [bytes]: a gains file is a few kB.

@@ -50,9 +50,14 @@ import numpy as np
 from absmc.errors import ConfigurationError, NonFiniteError
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from absmc.controllers.base import Controller
     from absmc.plants.base import Plant
     from absmc.references import Reference
+
+__all__ = ["SPIN_S", "LoopFault", "LoopReport", "Percentiles", "RobotInterface",
+           "SimulatedInterface", "run_loop"]
 
 #: The last part of each wait [s] spent spinning on the clock instead of sleeping: it
 #: covers the operating system's wake-up latency (timer slack, about 50–100 µs on Linux).
@@ -106,8 +111,8 @@ class SimulatedInterface:
         ConfigurationError: ``plant`` is not an :class:`absmc.plants.Plant`.
     """
 
-    def __init__(self, plant: Plant, q0, v0=None, *, periods: int | None = None,
-                 realtime: bool = True):
+    def __init__(self, plant: Plant, q0: ArrayLike, v0: ArrayLike | None = None, *,
+                 periods: int | None = None, realtime: bool = True) -> None:
         from absmc.plants.base import Plant
 
         if not isinstance(plant, Plant):

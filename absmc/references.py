@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from absmc.errors import NonFiniteError, ShapeError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 class Reference(ABC):
@@ -53,7 +59,8 @@ class SinusoidReference(Reference):
         robot: Needed when nq ≠ nv: q_c ⊕ · is then ``pin.integrate``.
     """
 
-    def __init__(self, amplitude, omega, center=None, phase=0.0, robot=None):
+    def __init__(self, amplitude: ArrayLike, omega: ArrayLike, center: ArrayLike | None = None,
+                 phase: ArrayLike = 0.0, robot: Robot | None = None) -> None:
         self.amplitude = np.atleast_1d(np.asarray(amplitude, dtype=float))
         n = self.amplitude.size if robot is None else robot.nv
         try:
@@ -79,7 +86,7 @@ class SinusoidReference(Reference):
         """A ω (nv,) in [rad/s]."""
         return np.abs(self.amplitude * self.omega)
 
-    def __call__(self, t: float):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference sample at time t in [s]."""
         arg = self.omega * t + self.phase
         offset = self.amplitude * np.sin(arg)
@@ -89,7 +96,8 @@ class SinusoidReference(Reference):
             np.sin(arg))
 
 
-    def sample(self, times, nq, nv):
+    def sample(self, times: np.ndarray, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples at ``times`` [s], vectorised on a vector space.
 
         The arithmetic is :meth:`__call__`'s, so each row equals that sample bit for bit.
@@ -109,10 +117,10 @@ class FunctionReference(Reference):
     """A user-given q_d(t) with its derivatives, each a callable of t in [s]."""
 
     def __init__(self, q_d: Callable[[float], np.ndarray], v_d: Callable[[float], np.ndarray],
-                 a_d: Callable[[float], np.ndarray]):
+                 a_d: Callable[[float], np.ndarray]) -> None:
         self._f = (q_d, v_d, a_d)
 
-    def __call__(self, t: float):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference sample at time t in [s]."""
         return tuple(np.asarray(f(t), dtype=float) for f in self._f)
 

@@ -12,6 +12,7 @@ import difflib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -25,6 +26,9 @@ from absmc.errors import (
 )
 from absmc.joints import default_controlled_joints, lock_joints, mimic_joints
 from absmc.urdf import UrdfInfo, pinocchio_ready_xml, read_urdf
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: Folder of the URDFs absmc ships.
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
@@ -79,11 +83,11 @@ class Robot:
         *,
         name: str,
         urdf: UrdfInfo | None = None,
-        visual_model=None,
+        visual_model: pin.GeometryModel | None = None,
         q_home: np.ndarray | None = None,
         package_dirs: tuple[str, ...] = (),
         locked_joints: dict[str, np.ndarray] | None = None,
-    ):
+    ) -> None:
         if model.nv == 0:
             raise RobotModelError(f"robot {name!r} has no movable joint: nothing to control")
         self.model = model.copy()
@@ -304,11 +308,11 @@ class Robot:
         return pin.neutral(self.model)
 
     # ------------------------------------------------------------------ validation
-    def check_q(self, q, what: str = "q") -> np.ndarray:
+    def check_q(self, q: ArrayLike, what: str = "q") -> np.ndarray:
         """Return ``q`` as a float array of shape (nq,), or raise ShapeError/NonFiniteError."""
         return _check_vector(q, self.nq, what, "nq", self)
 
-    def check_v(self, v, what: str = "v") -> np.ndarray:
+    def check_v(self, v: ArrayLike, what: str = "v") -> np.ndarray:
         """Return ``v`` as a float array of shape (nv,), or raise ShapeError/NonFiniteError."""
         return _check_vector(v, self.nv, what, "nv", self)
 
@@ -394,7 +398,7 @@ class Robot:
         _deprecated("Robot.dynamics_views", "Robot.dynamics(q, v)")
         return self.data.M, self.data.C, self.data.g
 
-    def native_model(self):
+    def native_model(self) -> Any | None:
         """The compiled extension's copy of the model (:mod:`absmc.compiled.bridge`), or ``None``.
 
         Built, and checked against Pinocchio's bindings, on the first call, from the model

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from absmc.plants import PinocchioPlant, Plant
 from absmc.references import Reference
 from absmc.robot import Robot
 from absmc.sensors import Sensor
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -110,7 +114,8 @@ MAX_RECORD_BYTES = 8 * 2**30
 
 
 def simulate(controller: Controller, reference: Reference, *, duration: float = 10.0,
-             disturbance: Disturbance | None = None, q0=None, v0=None,
+             disturbance: Disturbance | None = None, q0: ArrayLike | None = None,
+             v0: ArrayLike | None = None,
              plant: Robot | Plant | None = None, substeps: int = 4,
              torque_limit: bool | np.ndarray = False, velocity_bound: float = 1e3,
              sensor: Sensor | None = None, progress: Callable[[float], None] | None = None,

@@ -14,12 +14,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from absmc.bench.plants import PLANTS, mujoco_missing
 from absmc.bench.scenarios import SCENARIOS, BenchScenario
 from absmc.controllers import CONTROLLERS
 from absmc.errors import ConfigurationError
 from absmc.gains import LawGains
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
 
 #: The default robots: the paper's 2-link arm, the UR5 (6 joints) and the Panda (7).
 DEFAULT_ROBOTS = ("paper", "ur5", "panda")
@@ -140,7 +144,8 @@ def _plants(given) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return plants, ()
 
 
-def make_grid(controllers=None, robots=None, plants=None, scenarios=None, *,
+def make_grid(controllers: Iterable[str] | None = None, robots: Iterable[str] | None = None,
+              plants: Iterable[str] | None = None, scenarios: Iterable[str] | None = None, *,
               seeds: int = DEFAULT_SEEDS, duration: float = DEFAULT_DURATION,
               dt: float = DEFAULT_DT) -> BenchGrid:
     """The grid of these names (``None``: the default of each), checked.

@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,9 +56,11 @@ class BenchResult:
     notes: tuple[str, ...]
 
 
-def bench(controllers=None, robots=None, plants=None, scenarios=None, *, out: str | Path,
-          seeds: int | None = None, duration: float | None = None,
-          gains_files=(), scheduler: str | None = None, workers: int = 2,
+def bench(controllers: Iterable[str] | None = None, robots: Iterable[str] | None = None,
+          plants: Iterable[str] | None = None, scenarios: Iterable[str] | None = None, *,
+          out: str | Path, seeds: int | None = None, duration: float | None = None,
+          gains_files: Iterable[tuple[str | None, str | Path]] = (),
+          scheduler: str | None = None, workers: int = 2,
           progress: Progress | None = None) -> BenchResult:
     """Run the bench of these names (``None``: the defaults, :mod:`absmc.bench.grid`) into ``out``.
 
@@ -95,8 +97,10 @@ def bench(controllers=None, robots=None, plants=None, scenarios=None, *, out: st
                      workers=workers, progress=progress)
 
 
-def run_bench(grid: BenchGrid, out: str | Path, *, gains_files=(), scheduler=None,
-              workers: int = 2, progress: Progress | None = None) -> BenchResult:
+def run_bench(grid: BenchGrid, out: str | Path, *,
+              gains_files: Iterable[tuple[str | None, str | Path]] = (),
+              scheduler: str | None = None, workers: int = 2,
+              progress: Progress | None = None) -> BenchResult:
     """:func:`bench` of a made grid (the command line's entry)."""
     from absmc.cluster import check_workers, scheduler_address
     from absmc.output import keep_in_place, run_folder

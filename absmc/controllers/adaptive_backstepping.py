@@ -189,7 +189,7 @@ class AdaptiveBacksteppingSMC(CompiledController):
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
                  switching: str = "sat", observer: DisturbanceObserver | None = None,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         if switching not in ("sat", "sgn"):
             raise ConfigurationError(f"switching must be 'sat' or 'sgn', got {switching!r}")
         self.switching = switching
@@ -209,7 +209,7 @@ class ABSMC(AdaptiveBacksteppingSMC):
     tuned_gains = ("c1", "k1", "gamma", "delta", "eta")  # sgn(s): no ρ; no observer's ε
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         super().__init__(robot, gains, dt, switching="sgn", observer=None, safety=safety)
 
 
@@ -228,7 +228,7 @@ class NDOABSMC(AdaptiveBacksteppingSMC):
     label = "NDO + adaptive backstepping SMC"
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 observer: DisturbanceObserver | None = None, safety: Safety | None = None):
+                 observer: DisturbanceObserver | None = None, safety: Safety | None = None) -> None:
         gains = gains if gains is not None else Gains.for_robot(robot)
         if observer is None:
             observer = NonlinearDisturbanceObserver(gains.eps, dt)

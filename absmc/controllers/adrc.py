@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -56,6 +56,9 @@ from absmc.errors import GainsError
 from absmc.gains import Gains, LawGains
 from absmc.robot import Robot
 from absmc.safety import Safety
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: The ESO's bandwidth in units of the loop's: ω_o = 10 ω_c (§12.8).
 OMEGA_O_PER_C = 10.0
@@ -95,7 +98,8 @@ class ADRCGains(LawGains):
                              f"(joint index {i}): the ESO must be faster than the loop")
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> ADRCGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> ADRCGains:
         """ω_c = √(λγ), ω_o = 10 ω_c, b0 = 1/(α M_ii) at ``q`` (home by default) (§12.8).
 
         α is :func:`inertia_scale`.
@@ -186,7 +190,7 @@ class ADRC(CompiledController):
     compiled_law = COMPILED
 
     def __init__(self, robot: Robot, gains: ADRCGains | None = None, dt: float = 1e-3, *,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         super().__init__(robot, gains, dt, observer=None, safety=safety)
         top = float(np.max(self._g["omega_o"]))
         if top * self.dt >= 2.0:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import reprlib
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from absmc.robot import DynamicsTerms, Robot
 from absmc.safety import FAULT_CAUSES, INTERVENTIONS, Safety, SafetyFault
 from absmc.safety import kernels as safety_kernels
 from absmc.safety.state import SV_GRAV, SafetyState
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike  # q, q̇, ... as anything np.asarray takes
 
 
 def checked_torque(value, nv: int, owner: object, source: str) -> np.ndarray:
@@ -137,7 +141,7 @@ class Controller(ABC):
     supports_safety: bool = False
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
         if safety is not None and not self.supports_safety:
@@ -163,7 +167,8 @@ class Controller(ABC):
         """Which code runs a period (docs/design.md §8.1): here ``"python"``, :meth:`law`."""
         return StepPath(PYTHON, f"{type(self).__qualname__} has no compiled step")
 
-    def reset(self, q0, v0=None, tau0=None) -> None:
+    def reset(self, q0: ArrayLike, v0: ArrayLike | None = None,
+              tau0: ArrayLike | None = None) -> None:
         """Start a run from measured state (q0, q̇0); q̇0 = 0 by default.
 
         Args:
@@ -190,7 +195,8 @@ class Controller(ABC):
                 np.zeros(robot.nv) if v0 is None else robot.check_v(v0, "v0"),
                 None if tau0 is None else robot.check_v(tau0, "tau0"))
 
-    def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
+    def __call__(self, q: ArrayLike, v: ArrayLike, q_d: ArrayLike, v_d: ArrayLike,
+                 a_d: ArrayLike, tau_applied: ArrayLike | None = None) -> np.ndarray:
         """One control period: measured state and reference sample in, torque out.
 
         Args:
@@ -378,7 +384,7 @@ class CompiledController(Controller):
     adapts: bool = False
 
     def __init__(self, robot: Robot, gains: Gains | None = None, dt: float = 1e-3, *,
-                 observer: DisturbanceObserver | None = None, safety: Safety | None = None):
+                 observer: DisturbanceObserver | None = None, safety: Safety | None = None) -> None:
         super().__init__(robot, gains, dt, safety=safety)
         self.observer = observer
         if observer is not None:
@@ -435,7 +441,7 @@ class CompiledController(Controller):
         return self._path
 
     @property
-    def native_step(self):
+    def native_step(self) -> Any | None:
         """The ``absmc._native.Step`` that runs a period on the native path since reset.
 
         ``None`` before reset and on the other paths. A compiled closed loop
@@ -467,7 +473,8 @@ class CompiledController(Controller):
                                      None if self._observer_compiled else self._python_observer())
             self._tau_prev = self.tau = state.tau
 
-    def reset(self, q0, v0=None, tau0=None) -> None:
+    def reset(self, q0: ArrayLike, v0: ArrayLike | None = None,
+              tau0: ArrayLike | None = None) -> None:
         """Start a run, as :meth:`Controller.reset`; the safety layer from the held torque.
 
         The rate limit starts from ``tau0``, or the model's C(q0, q̇0) q̇0 + G(q0) without
@@ -480,7 +487,8 @@ class CompiledController(Controller):
                 tau0 = self.robot.inverse_dynamics(q0, v0, np.zeros(self.robot.nv))
             self.state.safety.reset(tau0)
 
-    def __call__(self, q, v, q_d, v_d, a_d, tau_applied=None) -> np.ndarray:
+    def __call__(self, q: ArrayLike, v: ArrayLike, q_d: ArrayLike, v_d: ArrayLike,
+                 a_d: ArrayLike, tau_applied: ArrayLike | None = None) -> np.ndarray:
         """One control period, as :meth:`Controller.__call__` (same inputs, output, errors)."""
         if self._in_call:
             raise _concurrent_call(self)
@@ -514,7 +522,8 @@ class CompiledController(Controller):
             vars(observer).update(saved)
         return estimate, undo
 
-    def law(self, z1, dz1, a_d, v, terms: DynamicsTerms) -> np.ndarray:
+    def law(self, z1: np.ndarray, dz1: np.ndarray, a_d: np.ndarray, v: np.ndarray,
+            terms: DynamicsTerms) -> np.ndarray:
         """The compiled law's τ with every term given; its state advanced by one period.
 
         For a subclass's own :meth:`law` (the ``"python"`` path) to build on: the law's
@@ -655,7 +664,7 @@ class CompiledController(Controller):
         D_hat = self.state.D_hat
         return None if D_hat is None else D_hat.copy()
 
-    def estimate_buffers(self):
+    def estimate_buffers(self) -> tuple[np.ndarray | None, np.ndarray | None] | None:
         """d̂ and D̂ in the step's buffers when the whole step runs compiled; else ``None``."""
         if self._run is None or not self._observer_compiled:
             return None

@@ -15,7 +15,7 @@ Reference:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from absmc.compiled import pieces
 from absmc.compiled.compose import CompiledLaw
@@ -24,6 +24,11 @@ from absmc.compiled.layout import DZ1, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -43,7 +48,8 @@ class ComputedTorqueGains(LawGains):
         return {"kp": lam * gamma, "kd": lam + gamma}
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> ComputedTorqueGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> ComputedTorqueGains:
         """The rule of §12: the ABSMC rule's nominal error dynamics (M multiplies the rates)."""
         values = cls._rule(robot, q)
         values.update(overrides)

@@ -43,7 +43,7 @@ class ComputedTorqueMO(ComputedTorque):
     gains_class = ComputedTorqueMOGains
 
     def __init__(self, robot: Robot, gains: ComputedTorqueMOGains | None = None,
-                 dt: float = 1e-3, *, safety: Safety | None = None):
+                 dt: float = 1e-3, *, safety: Safety | None = None) -> None:
         gains = gains if gains is not None else ComputedTorqueMOGains.for_robot(robot)
         super().__init__(robot, gains, dt, observer=MomentumObserver(gains.k_o, dt),
                          safety=safety)

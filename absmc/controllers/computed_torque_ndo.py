@@ -44,7 +44,7 @@ class ComputedTorqueNDO(ComputedTorque):
     gains_class = ComputedTorqueNDOGains
 
     def __init__(self, robot: Robot, gains: ComputedTorqueNDOGains | None = None,
-                 dt: float = 1e-3, *, safety: Safety | None = None):
+                 dt: float = 1e-3, *, safety: Safety | None = None) -> None:
         gains = gains if gains is not None else ComputedTorqueNDOGains.for_robot(robot)
         super().__init__(robot, gains, dt, observer=NonlinearDisturbanceObserver(gains.eps, dt),
                          safety=safety)

@@ -50,7 +50,7 @@ References:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -62,6 +62,11 @@ from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.errors import GainsError
 from absmc.gains import Gains, LawGains
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 #: The rule's powers: p1 = 2, p2 = 5/3 (Feng et al.'s q/p = 5/3).
 P1, P2 = 2.0, 5.0 / 3.0
@@ -123,7 +128,8 @@ class NFTSMCGains(LawGains):
                              f"{i}): the fast term α |z1|^p1 of the surface")
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> NFTSMCGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> NFTSMCGains:
         """The rule of the module docstring from the ABSMC rule's λ, γ, δ, ρ (§12.6).
 
         p1 = 2, p2 = 5/3; α, β put the surface's slowest point, at rate λ = 10 1/s, at

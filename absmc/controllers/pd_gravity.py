@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -24,6 +24,11 @@ from absmc.compiled.layout import D_OBS, DZ1, FS_OBSERVED, TAU_NEW, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -37,7 +42,8 @@ class PDGravityGains(LawGains):
     kd: float | tuple[float, ...] = 18.0
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> PDGravityGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> PDGravityGains:
         """K_p = λγ M_ii, K_d = (λ + γ) M_ii with M at ``q`` (home by default) (§12.1).
 
         λ = c1 + k1 = 10 1/s and γ = 8 1/s are the rule's of :class:`absmc.Gains`: each

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numba as nb
 import numpy as np
@@ -33,6 +33,9 @@ from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
 from absmc.robot import Robot
 from absmc.safety import Safety
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: Γ_j = γ_θ (|θ₀,j| + floor)²: each parameter adapts relative to its nominal size.
 THETA_FLOOR = 0.01
@@ -55,7 +58,8 @@ class SlotineLiGains(LawGains):
     gamma_theta: float = 1.0
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> SlotineLiGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> SlotineLiGains:
         """Λ = λ, K_D = γ M_ii at ``q`` (home by default), γ_θ = 1 (§12.9).
 
         With θ̂ = θ: M ṡ + (C + K_D) s = 0 and s = ż1 + Λ z1, poles λ and γ per joint (M ≈
@@ -188,7 +192,7 @@ class SlotineLi(CompiledController):
     compiled_law = COMPILED
 
     def __init__(self, robot: Robot, gains: SlotineLiGains | None = None, dt: float = 1e-3, *,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         #: θ of the controller's model (10 per body): θ̂ at reset.
         self.theta0 = dynamic_parameters(robot)
         super().__init__(robot, gains, dt, safety=safety)

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -48,6 +48,11 @@ from absmc.compiled.layout import DZ1, FS_DT, Z1
 from absmc.controllers.base import CompiledController
 from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -67,7 +72,8 @@ class SuperTwistingGains(LawGains):
     k3: float | tuple[float, ...] = 8.0
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> SuperTwistingGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> SuperTwistingGains:
         """λ = c1 + k1, k3 = γ; k1 = 1.5 √L, k2 = 1.1 L with L = δγ (module docstring, §12.5).
 
         The ABSMC rule's λ = 10 1/s, γ = 8 1/s and switching gain δγ = 8 rad/s² of

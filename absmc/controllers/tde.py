@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -54,6 +54,9 @@ from absmc.controllers.registry import register
 from absmc.gains import Gains, LawGains
 from absmc.robot import Robot
 from absmc.safety import Safety
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: The cutoff of the acceleration filter in units of λ = 10 1/s (§12.7): ω_f = 10 λ.
 OMEGA_F_PER_LAMBDA = 10.0
@@ -92,7 +95,8 @@ class TDEGains(LawGains):
     omega_f: float | tuple[float, ...] = 100.0
 
     @classmethod
-    def for_robot(cls, robot, q=None, **overrides) -> TDEGains:
+    def for_robot(cls, robot: Robot, q: ArrayLike | None = None,
+                  **overrides) -> TDEGains:
         """K_p = λγ, K_d = λ + γ, M̄ = α diag M(q), ω_f = 10 λ, q home by default (§12.7).
 
         α is :func:`inertia_scale`: the largest power of 1/2 with M̄ ≺ 2 M(q).
@@ -171,5 +175,5 @@ class TDE(CompiledController):
     compiled_law = COMPILED
 
     def __init__(self, robot: Robot, gains: TDEGains | None = None, dt: float = 1e-3, *,
-                 safety: Safety | None = None):
+                 safety: Safety | None = None) -> None:
         super().__init__(robot, gains, dt, observer=None, safety=safety)

@@ -42,7 +42,7 @@ class DisturbanceObserver(ABC):
     def reset(self, nv: int) -> None:
         """Forget the past; d̂ = 0."""
 
-    def use_tree(self, parents) -> None:  # noqa: B027 -- a hook: most observers need no tree
+    def use_tree(self, parents: np.ndarray) -> None:  # noqa: B027 -- a hook: most observers need no tree
         """Take M and C with the sparsity of this kinematic tree inside a compiled step.
 
         Args:

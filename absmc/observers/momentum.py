@@ -47,6 +47,7 @@ References:
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -56,6 +57,9 @@ from absmc.compiled.linalg import _tree_matvec
 from absmc.errors import ConfigurationError, GainsError
 from absmc.observers.base import DisturbanceObserver
 from absmc.robot import DynamicsTerms
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 # Rows (MO_ROWS, nv): d̂ = r_k, p_{k−1}, β_{k−1} = C_{k−1}ᵀ q̇_{k−1} − G_{k−1}, e^{−hK_O}, then
 # scratch: p_k, and this sample's d̂ and β before they are committed. Scalars: whether a
@@ -140,7 +144,7 @@ class MomentumObserver(DisturbanceObserver):
     runs_compiled = True
     stages = STAGES
 
-    def __init__(self, K_O, dt: float):
+    def __init__(self, K_O: ArrayLike, dt: float) -> None:
         try:
             gain = np.asarray(K_O, dtype=float)
         except (TypeError, ValueError):

@@ -126,7 +126,7 @@ class NDOState(Buffers):
         """No previous sample: the next update keeps d̂ and only takes its sample."""
         self.os[OS_HAS_PREV] = 0.0
 
-    def use_tree(self, parents) -> None:
+    def use_tree(self, parents: np.ndarray) -> None:
         """Take M and C with the sparsity of this kinematic tree (:func:`tree_parents`).
 
         Until the next :meth:`reset`; only for the matrices of a robot of that tree (a
@@ -321,7 +321,7 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
     runs_compiled = True
     stages = STAGES
 
-    def __init__(self, eps: float, dt: float, *, mdot_check_every: int = 10):
+    def __init__(self, eps: float, dt: float, *, mdot_check_every: int = 10) -> None:
         if not (np.isfinite(eps) and eps > 0):
             raise GainsError(f"observer gain eps = {eps!r} must be a finite number > 0")
         if not (np.isfinite(dt) and dt > 0):
@@ -345,7 +345,7 @@ class NonlinearDisturbanceObserver(DisturbanceObserver):
         """No sample this period: the next update keeps d̂ and only takes its sample."""
         self.state.forget_previous()
 
-    def use_tree(self, parents) -> None:
+    def use_tree(self, parents: np.ndarray) -> None:
         """Inside a compiled step: M and C with this tree's sparsity, until reset."""
         self.state.use_tree(parents)
 

@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from absmc.controllers.base import Controller
+    from absmc.plants.compiled_loop import CompiledPeriods
     from absmc.robot import Robot
 
 
@@ -101,8 +103,9 @@ class Plant(ABC):
         """
         return None
 
-    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
-                         momentum=None):
+    def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
+                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         ) -> CompiledPeriods | None:
         """:func:`absmc.simulate`'s periods on this plant as one compiled loop, or ``None``.
 
         Called after both resets. A plant that can run the whole period (controller,

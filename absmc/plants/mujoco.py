@@ -66,6 +66,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -95,6 +96,13 @@ from absmc.plants.mujoco_binding import (
 from absmc.plants.mujoco_log import MujocoWarning
 from absmc.plants.pinocchio import _check_state, _checked_disturbance, _torque_limit
 from absmc.robot import Robot
+
+if TYPE_CHECKING:
+    import mujoco
+    from numpy.typing import ArrayLike
+
+    from absmc.controllers.base import Controller
+    from absmc.plants.compiled_loop import CompiledPeriods
 
 __all__ = ["APPLIED_TOLERANCE", "AXIS_TOLERANCE", "MAX_SUBSTEPS", "HeldJoint", "MujocoPlant",
            "MujocoWarning", "parse_joint_map"]
@@ -153,13 +161,13 @@ class MujocoPlant(RobotPlant):
         RobotModelError: A controlled joint is missing, of another kind or axis.
     """
 
-    def __init__(self, model, robot: Robot, dt: float, *,
+    def __init__(self, model: mujoco.MjModel, robot: Robot, dt: float, *,
                  joint_map: Mapping[str, str] | None = None,
                  disturbance: Disturbance | None = None, substeps: int = 4,
                  integrator: str | None = "RK4", velocity_bound: float = 1e3,
                  torque_range: tuple[np.ndarray, np.ndarray] | None = None,
                  held_joints: Mapping[str, HeldJoint] | None = None,
-                 notes: tuple[str, ...] = ()):
+                 notes: tuple[str, ...] = ()) -> None:
         mujoco = _mujoco()
         _check_options(dt, substeps, velocity_bound, integrator)
         self._mj = mujoco
@@ -349,8 +357,9 @@ class MujocoPlant(RobotPlant):
         """
         return self._effort_limit.copy()
 
-    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
-                         momentum=None):
+    def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
+                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         ) -> CompiledPeriods | None:
         """The run's periods in one compiled loop (:mod:`absmc.plants.mujoco_loop`), or None.
 
         ``None`` when the loop does not apply (:func:`~absmc.plants.mujoco_loop.why_not`).
@@ -382,7 +391,7 @@ class MujocoPlant(RobotPlant):
         hit |= np.any(clipped != torque)
         return clipped, bool(hit)
 
-    def reset(self, q0, v0, *, periods: int | None = None) -> None:
+    def reset(self, q0: ArrayLike, v0: ArrayLike, *, periods: int | None = None) -> None:
         """Start at (q0, q̇0) at t = 0: held and scene joints at their reference, at rest.
 
         Raises:

@@ -15,6 +15,8 @@ sample's d(t_k, q_k, q̇_k), evaluated once; its time-only terms are sampled ahe
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 
@@ -23,6 +25,12 @@ from absmc.errors import ConfigurationError, DivergenceError, ShapeError
 from absmc.forcing import Forcing
 from absmc.plants.base import RobotPlant
 from absmc.robot import Robot
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.controllers.base import Controller
+    from absmc.plants.compiled_loop import CompiledPeriods
 
 #: Row of the time-only part (at t, t + h/2, t + h) that each RK4 stage takes.
 _TIME_ROW = (0, 1, 1, 2)
@@ -47,7 +55,7 @@ class PinocchioPlant(RobotPlant):
 
     def __init__(self, robot: Robot, dt: float, *, disturbance: Disturbance | None = None,
                  substeps: int = 4, torque_limit: bool | np.ndarray = False,
-                 velocity_bound: float = 1e3):
+                 velocity_bound: float = 1e3) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigurationError(f"control period dt = {dt!r} must be a finite number > 0 [s]")
         if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool)
@@ -73,7 +81,7 @@ class PinocchioPlant(RobotPlant):
         """The limits τ is saturated at (nv,); ``inf`` everywhere without saturation."""
         return np.full(self.nv, np.inf) if self.limit is None else self.limit.copy()
 
-    def reset(self, q0, v0, *, periods: int | None = None) -> None:
+    def reset(self, q0: ArrayLike, v0: ArrayLike, *, periods: int | None = None) -> None:
         """Start at (q0, q̇0) at t = 0; the RK4 implementation is chosen here, once.
 
         Raises:
@@ -107,7 +115,8 @@ class PinocchioPlant(RobotPlant):
         return None
 
     def lumped_disturbance(self, model: Robot, rec: dict, fed: np.ndarray, h: float,
-                           records=None) -> np.ndarray:
+                           records: tuple[np.ndarray, np.ndarray] | None = None
+                           ) -> np.ndarray:
         """M_c(q) q̈ + C_c q̇ + G_c − τ_fed at each sample, q̈ from the plant (design §9).
 
         The lumped d of docs/design.md §1 that an observer on the controller's model should
@@ -124,8 +133,9 @@ class PinocchioPlant(RobotPlant):
         out -= fed
         return out
 
-    def compiled_periods(self, controller, rec: dict, *, feed_applied: bool, sensed: bool,
-                         momentum=None):
+    def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
+                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         ) -> CompiledPeriods | None:
         """The run's periods in one compiled loop (:mod:`absmc.plants.pinocchio_loop`), or None.
 
         ``None`` when the loop does not apply (:func:`~absmc.plants.pinocchio_loop.why_not`).

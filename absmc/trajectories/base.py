@@ -13,11 +13,19 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from absmc.errors import ConfigurationError, NonFiniteError, ShapeError
 from absmc.references import Reference
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 #: Joints whose configuration is (cos θ, sin θ) and whose tangent is dθ.
 CIRCLE_JOINTS = frozenset({"JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
@@ -42,7 +50,8 @@ class JointChart:
         prismatic: Whether each joint is prismatic (units m, m/s, N) (nv,).
     """
 
-    def __init__(self, nv: int, q_index, circle, names, prismatic):
+    def __init__(self, nv: int, q_index: ArrayLike, circle: ArrayLike, names: Iterable[str],
+                 prismatic: ArrayLike) -> None:
         self.nv = int(nv)
         self.q_index = np.asarray(q_index, dtype=int)
         self.circle = np.asarray(circle, dtype=bool)
@@ -53,7 +62,7 @@ class JointChart:
         self._cos_q = self.q_index[self.circle]
 
     @classmethod
-    def of(cls, robot, n: int | None = None) -> JointChart:
+    def of(cls, robot: Robot | None, n: int | None = None) -> JointChart:
         """The chart of ``robot``'s controlled joints, or of ℝⁿ when ``robot`` is ``None``.
 
         Raises:
@@ -172,7 +181,7 @@ class TrajectoryReference(Reference):
     nq: int
     nv: int
 
-    def __call__(self, t: float):
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The reference sample (q_d (nq,), q̇_d (nv,), q̈_d (nv,)) at time t in [s]."""
         q, v, a = self.sample(np.array([float(t)]), self.nq, self.nv)
         return q[0], v[0], a[0]
@@ -195,7 +204,8 @@ class TrajectoryReference(Reference):
         return t
 
     @abstractmethod
-    def sample(self, times, nq: int, nv: int):
+    def sample(self, times: ArrayLike, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples at ``times`` [s]: q_d (N, nq), q̇_d (N, nv), q̈_d (N, nv)."""
 
 
@@ -227,7 +237,8 @@ class CurveReference(TrajectoryReference):
     def _evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """θ, θ̇, θ̈ (N, nv) at times t (N,) within [start, duration]."""
 
-    def sample(self, times, nq: int, nv: int):
+    def sample(self, times: ArrayLike, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples at ``times`` [s], vectorised: q_d (N, nq), q̇_d (N, nv), q̈_d (N, nv).
 
         Raises:

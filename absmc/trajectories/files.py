@@ -30,7 +30,7 @@ import difflib
 import io
 import warnings
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -44,6 +44,14 @@ from absmc.trajectories.base import (
 from absmc.trajectories.reading import TrajectoryFileError, read_csv, read_npz
 from absmc.trajectories.spline import SplineReference
 from absmc.trajectories.stopping import STOP_MAX_ACCELERATION, STOP_MAX_JERK, stopped
+
+if TYPE_CHECKING:
+    import os
+
+    from numpy.typing import ArrayLike
+
+    from absmc.references import Reference
+    from absmc.robot import Robot
 
 #: Header names accepted for the time column (any case).
 TIME_COLUMNS = ("t", "time")
@@ -60,7 +68,8 @@ MAX_DURATION = 86_400.0
 MAX_MAGNITUDE = 1e9
 
 
-def load_trajectory(path, robot, *, bc_type: str = "not-a-knot", end: str = "stop",
+def load_trajectory(path: str | os.PathLike[str], robot: Robot, *, bc_type: str = "not-a-knot",
+                    end: str = "stop",
                     max_acceleration: float = STOP_MAX_ACCELERATION,
                     max_jerk: float = STOP_MAX_JERK) -> TrajectoryReference:
     """A timed trajectory from a CSV or NPZ file, as a :class:`SplineReference`.
@@ -104,7 +113,7 @@ def load_trajectory(path, robot, *, bc_type: str = "not-a-knot", end: str = "sto
     return stopped(spline, robot, max_acceleration=max_acceleration, max_jerk=max_jerk)
 
 
-def load_waypoints(path, robot) -> np.ndarray:
+def load_waypoints(path: str | os.PathLike[str], robot: Robot) -> np.ndarray:
     """Waypoint configurations (K, nq) from a CSV or NPZ file without times.
 
     Raises:
@@ -113,7 +122,8 @@ def load_waypoints(path, robot) -> np.ndarray:
     return JointChart.of(robot).configs(_read(path, robot, timed=False).q)
 
 
-def save_trajectory(path, reference, robot, times, *, derivatives: bool = True) -> Path:
+def save_trajectory(path: str | os.PathLike[str], reference: Reference, robot: Robot,
+                    times: ArrayLike, *, derivatives: bool = True) -> Path:
     """Write ``reference`` sampled at ``times`` as a trajectory file that loads back.
 
     Continuous joints are written as angles unwrapped along the samples.

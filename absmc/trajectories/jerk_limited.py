@@ -11,10 +11,17 @@ constant jerk, evaluated here in closed form.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from absmc.errors import ConfigurationError
 from absmc.trajectories.base import CurveReference, JointChart, check_configs, check_duration
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 def _limit(value, chart: JointChart, what: str, derivative: int) -> np.ndarray:
@@ -63,8 +70,9 @@ class RuckigMove(CurveReference):
             limit needs ``max_velocity``), ``dt`` is not > 0, or ruckig finds no move.
     """
 
-    def __init__(self, waypoints, robot, *, max_velocity=None, max_acceleration, max_jerk,
-                 dt: float = 1e-3):
+    def __init__(self, waypoints: ArrayLike, robot: Robot, *,
+                 max_velocity: ArrayLike | None = None, max_acceleration: ArrayLike,
+                 max_jerk: ArrayLike, dt: float = 1e-3) -> None:
         from ruckig import (
             DurationDiscretization,
             InputParameter,
@@ -144,7 +152,7 @@ class RuckigMove(CurveReference):
         acc = a + tau * j
         return theta.T, vel.T, acc.T
 
-    def jerk(self, times) -> np.ndarray:
+    def jerk(self, times: ArrayLike) -> np.ndarray:
         """dθ̈/dt (N, nv) at ``times`` [s] (0 outside the move), in [rad/s³ or m/s³]."""
         t = self._times(times, self.nq, self.nv)
         idx, _ = self._phases(np.clip(t, 0.0, self.duration))

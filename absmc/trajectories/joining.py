@@ -6,11 +6,17 @@ docs/design.md §11.2.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from absmc.references import Reference
 from absmc.trajectories.base import JointChart, TrajectoryReference, check_duration
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 def blend_profile(tau: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -68,8 +74,8 @@ class JoinedReference(TrajectoryReference):
         ConfigurationError: ``blend`` is not a finite number > 0.
     """
 
-    def __init__(self, reference: Reference, q_measured, v_measured, robot, blend: float = 0.5,
-                 a_measured=None):
+    def __init__(self, reference: Reference, q_measured: ArrayLike, v_measured: ArrayLike,
+                 robot: Robot, blend: float = 0.5, a_measured: ArrayLike | None = None) -> None:
         self.reference = reference
         self.robot = robot
         self.chart = JointChart.of(robot)
@@ -85,7 +91,8 @@ class JoinedReference(TrajectoryReference):
         self.w1 = self.v_measured - v0[0]
         self.w2 = self.a_measured - a0[0]
 
-    def sample(self, times, nq: int, nv: int):
+    def sample(self, times: ArrayLike, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples at ``times`` [s], vectorised: q_d (N, nq), q̇_d (N, nv), q̈_d (N, nv).
 
         Times before 0 give q_m at rest (q̇_d = q̈_d = 0).
@@ -118,8 +125,8 @@ class JoinedReference(TrajectoryReference):
         return q, v, a
 
 
-def joined(reference: Reference, q_measured, v_measured, robot, blend: float = 0.5,
-           a_measured=None) -> JoinedReference:
+def joined(reference: Reference, q_measured: ArrayLike, v_measured: ArrayLike, robot: Robot,
+           blend: float = 0.5, a_measured: ArrayLike | None = None) -> JoinedReference:
     """``reference`` started from the measured state: see :class:`JoinedReference`.
 
     The blend matches q_m, q̇_m and q̈_m (docs/design.md §11.2).

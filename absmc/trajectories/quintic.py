@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from absmc.trajectories.base import CurveReference, JointChart, check_duration, config_check
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 
 def minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,7 +54,8 @@ class QuinticMove(CurveReference):
             joint of more than one degree of freedom.
     """
 
-    def __init__(self, q0, q1, duration: float, robot=None):
+    def __init__(self, q0: ArrayLike, q1: ArrayLike, duration: float,
+                 robot: Robot | None = None) -> None:
         self.robot = robot
         self.duration = check_duration(duration)
         self.chart = JointChart.of(robot, np.size(q0))

@@ -60,7 +60,7 @@ class TrajectoryFileError(AbsmcError, ValueError):
         reason: What is wrong there.
     """
 
-    def __init__(self, path, where: str | None, reason: str):
+    def __init__(self, path: str | os.PathLike[str], where: str | None, reason: str) -> None:
         self.path, self.where, self.reason = Path(path), where, reason
         super().__init__(f"{path}: {where}: {reason}" if where else f"{path}: {reason}")
 

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from absmc.errors import ConfigurationError, NonFiniteError, ShapeError
 from absmc.trajectories.base import CurveReference, JointChart, check_configs
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 #: scipy's end conditions that :class:`SplineReference` offers (docs/design.md §11.1); the
 #: first is the default: derivatives from the data, nothing forced at the ends.
@@ -45,8 +52,9 @@ class SplineReference(CurveReference):
             one of velocities and accelerations.
     """
 
-    def __init__(self, times, positions, robot=None, bc_type: str = "not-a-knot", *,
-                 velocities=None, accelerations=None):
+    def __init__(self, times: ArrayLike, positions: ArrayLike, robot: Robot | None = None,
+                 bc_type: str = "not-a-knot", *, velocities: ArrayLike | None = None,
+                 accelerations: ArrayLike | None = None) -> None:
         from scipy.interpolate import BPoly, CubicSpline
 
         self.robot = robot

@@ -9,11 +9,17 @@ same time T_s, chosen so that the stop's own deceleration and jerk stay within g
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from absmc.errors import ConfigurationError
 from absmc.trajectories.base import JointChart, TrajectoryReference, check_duration
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from absmc.robot import Robot
 
 #: Default deceleration limit of the stop [rad/s² or m/s²] (the command line's move limit).
 STOP_MAX_ACCELERATION = 2.0
@@ -119,9 +125,10 @@ class StoppedReference(TrajectoryReference):
         ConfigurationError: The trajectory has no finite duration, or a bad limit.
     """
 
-    def __init__(self, reference: TrajectoryReference, robot=None, *,
+    def __init__(self, reference: TrajectoryReference, robot: Robot | None = None, *,
                  max_acceleration: float = STOP_MAX_ACCELERATION,
-                 max_jerk: float = STOP_MAX_JERK, min_duration: float = STOP_MIN_DURATION):
+                 max_jerk: float = STOP_MAX_JERK, min_duration: float = STOP_MIN_DURATION
+                 ) -> None:
         end = float(getattr(reference, "duration", math.inf))
         if not math.isfinite(end):
             raise ConfigurationError("a stop needs a trajectory with a finite duration")
@@ -141,7 +148,8 @@ class StoppedReference(TrajectoryReference):
         """x, ẋ, ẍ (N, nv) of the stop at τ (N,)."""
         return stop_profile(tau, self.end_velocity, self.end_acceleration, self.stop_time)
 
-    def sample(self, times, nq: int, nv: int):
+    def sample(self, times: ArrayLike, nq: int, nv: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples at ``times`` [s], vectorised: q_d (N, nq), q̇_d (N, nv), q̈_d (N, nv).
 
         Raises:
@@ -161,7 +169,7 @@ class StoppedReference(TrajectoryReference):
         return q, v, a
 
 
-def stopped(reference: TrajectoryReference, robot=None, *,
+def stopped(reference: TrajectoryReference, robot: Robot | None = None, *,
             max_acceleration: float = STOP_MAX_ACCELERATION, max_jerk: float = STOP_MAX_JERK,
             min_duration: float = STOP_MIN_DURATION) -> TrajectoryReference:
     """``reference`` with a smooth stop to rest appended, if it ends moving.

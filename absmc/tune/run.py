@@ -71,7 +71,7 @@ class TuneResult:
                                for k in sorted(self.candidates)]}
 
 
-def tune(robot, controller: str = "ndo_absmc", *, budget: int = 40, trials: int = 8,
+def tune(robot: str | Path, controller: str = "ndo_absmc", *, budget: int = 40, trials: int = 8,
          seed: int = 0, out: str | Path, scheduler: str | None = None, workers: int = 2,
          progress: Progress | None = None, **options) -> TuneResult:
     """Tune ``controller``'s gains on ``robot`` and write the results into ``out`` (§13).

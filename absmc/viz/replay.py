@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import re
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +36,12 @@ from absmc.viz.scene import (
 )
 from absmc.viz.server import DEFAULT_PORT
 
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    import meshcat
+    from numpy.typing import ArrayLike
+
 #: Colours of the runs' actual end-effector paths, in order.
 PALETTE = ("#d62728", "#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 #: The reference: ghost robot (RGBA) and path colour.
@@ -44,8 +51,9 @@ REFERENCE_COLOUR = "#1a9641"
 DEFAULT_FPS = 30.0
 
 
-def show(robot: Robot, q=None, *, viewer=None, html_path=None, live: bool = False,
-         open_browser: bool = False, port: int = DEFAULT_PORT) -> ReplayOutput:
+def show(robot: Robot, q: ArrayLike | None = None, *, viewer: meshcat.Visualizer | None = None,
+         html_path: str | Path | None = None, live: bool = False, open_browser: bool = False,
+         port: int = DEFAULT_PORT) -> ReplayOutput:
     """Show ``robot`` at configuration ``q`` (its ``q_home`` by default).
 
     Args:
@@ -83,9 +91,10 @@ def show(robot: Robot, q=None, *, viewer=None, html_path=None, live: bool = Fals
 
 
 def replay(robot: Robot, results: SimulationResult | Sequence[SimulationResult],
-           labels: Sequence[str] | None = None, *, html_path=None, live: bool = False,
-           open_browser: bool = False, fps: float = DEFAULT_FPS, frame: str | None = None,
-           viewer=None, port: int = DEFAULT_PORT, title: str | None = None) -> ReplayOutput:
+           labels: Sequence[str] | None = None, *, html_path: str | Path | None = None,
+           live: bool = False, open_browser: bool = False, fps: float = DEFAULT_FPS,
+           frame: str | None = None, viewer: meshcat.Visualizer | None = None,
+           port: int = DEFAULT_PORT, title: str | None = None) -> ReplayOutput:
     """Replay runs of ``robot`` as a Meshcat animation at real-time speed.
 
     Each run gets its own robot, side by side along x and labelled: the robot follows
