@@ -1,6 +1,10 @@
-"""What the MuJoCo loop tests share: choosing the compiled or the Python closed loop."""
+"""What the compiled-loop tests share: choosing the loop, a refused sample, a state term."""
 
 from __future__ import annotations
+
+import numpy as np
+
+import absmc
 
 
 def choose_loop(plant, compiled: bool, taken: list[bool] | None = None) -> list[bool]:
@@ -21,3 +25,26 @@ def choose_loop(plant, compiled: bool, taken: list[bool] | None = None) -> list[
     else:
         plant.compiled_periods = lambda *args, **kwargs: None
     return taken
+
+
+class GapReference(absmc.Reference):
+    """A reference with one bad sample (t = 0.2 s): the compiled step refuses it."""
+
+    def __init__(self, robot):
+        self.inner = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
+
+    def sample(self, t, nq, nv):
+        q, v, a = self.inner.sample(t, nq, nv)
+        q = q.copy()
+        q[np.searchsorted(t, 0.2)] = np.nan
+        return q, v, a
+
+    def __call__(self, t):
+        return self.inner(t)
+
+
+class StateTerm(absmc.Disturbance):
+    """A disturbance term of the state other than viscous friction: no compiled loop."""
+
+    def __call__(self, t, q, v):
+        return 0.1 * np.sin(q[:len(v)])

@@ -9,7 +9,7 @@ the plant's RK4 step one call at a time).
 import numpy as np
 import pytest
 import reference_impl as ref
-from loops import choose_loop
+from loops import GapReference, StateTerm, choose_loop
 
 import absmc
 from absmc import forcing
@@ -112,30 +112,14 @@ def test_a_safety_fault_ends_both_runs_at_the_same_sample(robots):
     assert "safety_fault" in result.info and result.t[-1] < 0.3
 
 
-class _GapReference(absmc.Reference):
-    """A reference with one bad sample (t = 0.2 s): the compiled step refuses it."""
-
-    def __init__(self, robot):
-        self.inner = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
-
-    def sample(self, t, nq, nv):
-        q, v, a = self.inner.sample(t, nq, nv)
-        q = q.copy()
-        q[np.searchsorted(t, 0.2)] = np.nan
-        return q, v, a
-
-    def __call__(self, t):
-        return self.inner(t)
-
-
 def test_a_refused_sample_goes_to_the_python_loop(robots):
     robot = robots["ur5"]
     errors = errors_of(lambda: PinocchioPlant(robot, 1e-3), lambda: absmc.NDOABSMC(robot),
-                       _GapReference(robot), 0.5, absmc.NonFiniteError)
+                       GapReference(robot), 0.5, absmc.NonFiniteError)
     assert errors[0] == errors[1]
     # with a safety layer the sample is held; the runs then go on alike
     result = both(lambda: PinocchioPlant(robot, 1e-3, torque_limit=True),
-                  lambda: absmc.NDOABSMC(robot, safety=Safety()), _GapReference(robot), 0.5)
+                  lambda: absmc.NDOABSMC(robot, safety=Safety()), GapReference(robot), 0.5)
     assert result.t[-1] == pytest.approx(0.5)
 
 
@@ -148,11 +132,6 @@ def test_divergence_is_the_same_error(robots, robot_name):
                        q0=robot.integrate(robot.q_home, np.full(robot.nv, 0.1)))
     assert errors[0] == errors[1]
     assert "exceeds the bound" in errors[0]
-
-
-class _StateTerm(absmc.Disturbance):
-    def __call__(self, t, q, v):
-        return 0.1 * np.sin(q[:len(v)])
 
 
 def test_runs_it_does_not_know_take_the_python_loop(robots):
@@ -172,7 +151,7 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
         "a sensor model": (plain, absmc.NDOABSMC(robot), True),
         "overrides __call__": (plain, Logged(robot), False),
         "state-dependent": (PinocchioPlant(robot, 1e-3, disturbance=absmc.ViscousFriction(1.0)
-                                           + _StateTerm()), absmc.NDOABSMC(robot), False),
+                                           + StateTerm()), absmc.NDOABSMC(robot), False),
     }
     for needle, (plant, ctrl, sensed) in cases.items():
         assert needle in pinocchio_loop.why_not(*reset(plant, ctrl), sensed)

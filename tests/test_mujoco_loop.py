@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from loops import choose_loop
+from loops import GapReference, StateTerm, choose_loop
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -120,29 +120,13 @@ def test_a_safety_fault_ends_both_runs_at_the_same_sample(robots):
     assert "safety_fault" in result.info and result.t[-1] < 0.3
 
 
-class _GapReference(absmc.Reference):
-    """A reference with one bad sample (t = 0.2 s): the compiled step refuses it."""
-
-    def __init__(self, robot):
-        self.inner = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
-
-    def sample(self, t, nq, nv):
-        q, v, a = self.inner.sample(t, nq, nv)
-        q = q.copy()
-        q[np.searchsorted(t, 0.2)] = np.nan
-        return q, v, a
-
-    def __call__(self, t):
-        return self.inner(t)
-
-
 def test_a_sample_the_compiled_step_refuses_goes_to_the_python_loop(robots):
     robot = robots["ur5"]
     errors = []
     for compiled in (True, False):
         with pytest.raises(absmc.NonFiniteError) as info:
             run(lambda: MujocoPlant.from_robot(robot, 1e-3, substeps=2),
-                lambda: absmc.NDOABSMC(robot), _GapReference(robot), 0.5, compiled)
+                lambda: absmc.NDOABSMC(robot), GapReference(robot), 0.5, compiled)
         errors.append(str(info.value))
     assert errors[0] == errors[1]
 
@@ -151,7 +135,7 @@ def test_a_held_measurement_is_the_safety_layers_in_both(robots):
     """With a safety layer the bad reference sample is held; the runs then go on alike."""
     robot = robots["ur5"]
     result = both(lambda: MujocoPlant.from_robot(robot, 1e-3, substeps=2),
-                  lambda: absmc.NDOABSMC(robot, safety=Safety()), _GapReference(robot), 0.5)
+                  lambda: absmc.NDOABSMC(robot, safety=Safety()), GapReference(robot), 0.5)
     assert result.t[-1] == pytest.approx(0.5)
 
 
@@ -203,7 +187,7 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
         assert needle in mujoco_loop.why_not(p, ctrl, sensed)
     state_dependent = MujocoPlant.from_robot(
         robot, 1e-3, substeps=2,
-        disturbance=absmc.ViscousFriction(1.0) + _StateTerm())
+        disturbance=absmc.ViscousFriction(1.0) + StateTerm())
     state_dependent.reset(robot.q_home, np.zeros(robot.nv))
     ctrl = absmc.NDOABSMC(robot)
     ctrl.reset(robot.q_home, np.zeros(robot.nv))
@@ -211,11 +195,6 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
     noisy = absmc.simulate(absmc.NDOABSMC(robot), reference, duration=0.2, plant=plant,
                            sensor=Sensor(q_noise_std=1e-4, seed=1))
     assert np.isfinite(noisy.q).all()
-
-
-class _StateTerm(absmc.Disturbance):
-    def __call__(self, t, q, v):
-        return 0.1 * np.sin(q[:len(v)])
 
 
 def test_the_loop_refuses_buffers_it_would_write_past(robots):
