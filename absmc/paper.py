@@ -352,8 +352,9 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
     for name, m in metrics.items():
         p = PAPER_REPORTED.get(name)
         label = method_label(name)
-        if p is None:
-            notes.append(_momentum_observer_note(scenario, metrics, name, label))
+        if p is None:  # a run the paper does not have
+            notes.append(_momentum_observer_note(scenario, metrics, name, label)
+                         if name == GMO_CONTROLLER else _baseline_note(name, m, label, own))
             continue
         g = own.get(name, scenario.gains)  # a method of the paper's: a Gains
         lam = np.atleast_1d(g.lam)
@@ -396,6 +397,15 @@ def comparison_notes(scenario: PaperScenario, metrics: dict[str, Metrics],
             f"±{_pair(p['chatter_amplitude_Nm'])}): {chat}; {why}."
         )
     return notes
+
+
+def _baseline_note(name: str, m: Metrics, label: str, own: dict) -> str:
+    """The note on a baseline of absmc's (``--controllers``), which the paper does not have."""
+    gains = "the gains file's" if name in own else "its default rule's"
+    return (f"- **{label}** (`{name}`, not in the paper, so its paper columns show —): a "
+            f"baseline of absmc's (docs/design.md §12) with {gains} gains; position settling "
+            f"{_settle_cell(m, False)} s, velocity settling {_settle_cell(m, True)} s, "
+            f"chattering ±{_pair(m.chatter_amplitude_Nm, '{:.3g}')} N·m.")
 
 
 def _momentum_observer_note(scenario: PaperScenario, metrics: dict[str, Metrics], name: str,

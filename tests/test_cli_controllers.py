@@ -30,6 +30,10 @@ def test_paper_controllers_adds_rows_below_the_papers_table(tmp_path, capsys):
                           "NDO + adaptive backstepping SMC", "PD + gravity",
                           absmc.controllers.controller_label("tde")]
     assert "| — |" in rows[3]  # the paper reports nothing for a baseline
+    notes = [line for line in (out / "comparison.md").read_text().splitlines()
+             if line.startswith("- **PD + gravity**")]
+    assert len(notes) == 1 and "baseline of absmc's" in notes[0]
+    assert "momentum observer" not in notes[0]  # that note is the momentum-observer run's
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["controllers"]["tde"]["paper_reported"] is None
 
