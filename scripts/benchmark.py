@@ -249,6 +249,24 @@ def bench_robot(name: str, rounds: int) -> dict:
     return out
 
 
+def _paired_runs(run, bare, rounds: int) -> tuple[float, float, float]:
+    """Medians of ``run()`` and ``bare()`` [s] and of their per-round ratio.
+
+    Both are timed in each of ``rounds`` rounds (at most 5).
+    """
+    runs, bares = [], []
+    for _ in range(min(rounds, 5)):
+        t0 = time.perf_counter()
+        run()
+        t1 = time.perf_counter()
+        bare()
+        t2 = time.perf_counter()
+        runs.append(t1 - t0)
+        bares.append(t2 - t1)
+    return (float(np.median(runs)), float(np.median(bares)),
+            float(np.median(np.array(runs) / np.array(bares))))
+
+
 def mujoco_ur5(rounds: int) -> dict:
     """A 10 s UR5 run of ndo_absmc on the MuJoCo plant against MuJoCo's own stepping [s].
 
@@ -299,19 +317,9 @@ def mujoco_ur5(rounds: int) -> dict:
     ctrl.reset(setup.q0, np.zeros(robot.nv))
     run_plant.reset(setup.q0, np.zeros(robot.nv))
     why_not = mujoco_loop.why_not(run_plant, ctrl, False)
-    runs, bares = [], []
-    for _ in range(min(rounds, 5)):
-        t0 = time.perf_counter()
-        run()
-        t1 = time.perf_counter()
-        bare()
-        t2 = time.perf_counter()
-        runs.append(t1 - t0)
-        bares.append(t2 - t1)
-    return {"run_s": float(np.median(runs)), "bare_mj_step_s": float(np.median(bares)),
-            "run_over_bare": float(np.median(np.array(runs) / np.array(bares))),
-            "build_s": build, "substeps": substeps,
-            "loop": "compiled" if not why_not else f"python ({why_not})"}
+    run_s, bare_s, ratio = _paired_runs(run, bare, rounds)
+    return {"run_s": run_s, "bare_mj_step_s": bare_s, "run_over_bare": ratio, "build_s": build,
+            "substeps": substeps, "loop": "compiled" if not why_not else f"python ({why_not})"}
 
 
 def pinocchio_ur5(rounds: int) -> dict:
@@ -360,18 +368,9 @@ def pinocchio_ur5(rounds: int) -> dict:
         return {"skipped": f"absmc._native is not in use ({why_not})"}
     run()
     bare()
-    runs, bares = [], []
-    for _ in range(min(rounds, 5)):
-        t0 = time.perf_counter()
-        run()
-        t1 = time.perf_counter()
-        bare()
-        t2 = time.perf_counter()
-        runs.append(t1 - t0)
-        bares.append(t2 - t1)
-    return {"run_s": float(np.median(runs)), "bare_steps_s": float(np.median(bares)),
-            "run_over_bare": float(np.median(np.array(runs) / np.array(bares))),
-            "substeps": substeps, "loop": "compiled" if not why_not else f"python ({why_not})"}
+    run_s, bare_s, ratio = _paired_runs(run, bare, rounds)
+    return {"run_s": run_s, "bare_steps_s": bare_s, "run_over_bare": ratio, "substeps": substeps,
+            "loop": "compiled" if not why_not else f"python ({why_not})"}
 
 
 def _trial_stepping(config, trial: int) -> float:
