@@ -900,6 +900,9 @@ enum LoopBuffer {
   L_TAU, L_APPLIED_IN, L_CS, L_SS, L_DHAT, L_DHAT2,
   // the plant's state buffers: q (nq), q̇ (nv), the applied τ (nv)
   L_PLANT_Q, L_PLANT_V, L_PLANT_APPLIED,
+  // the sensor (absmc/sensors.py SensorStream; optional: the exact state): the q indices
+  // rounded to encoder steps (int64) and their steps, the noise on q and on q̇ (rows, nv)
+  L_QUANTISED, L_RESOLUTION, L_NOISE_Q, L_NOISE_V,
   N_LOOP_BUFFERS
 };
 
@@ -934,7 +937,9 @@ constexpr LoopBufferName LOOP_BUFFERS[] = {
     {L_TAU, "tau", 'd', ANY}, {L_APPLIED_IN, "applied_in", 'd', ANY}, {L_CS, "cs", 'd', ANY},
     {L_SS, "ss", 'd', ANY}, {L_DHAT, "dhat", 'd', ANY}, {L_DHAT2, "Dhat", 'd', ANY},
     {L_PLANT_Q, "plant_q", 'd', ANY}, {L_PLANT_V, "plant_v", 'd', ANY},
-    {L_PLANT_APPLIED, "plant_applied", 'd', ANY}};
+    {L_PLANT_APPLIED, "plant_applied", 'd', ANY}, {L_QUANTISED, "quantised", 'q', ANY},
+    {L_RESOLUTION, "resolution", 'd', ANY}, {L_NOISE_Q, "noise_q", 'd', ANY},
+    {L_NOISE_V, "noise_v", 'd', ANY}};
 static_assert(sizeof(LOOP_BUFFERS) / sizeof(LOOP_BUFFERS[0]) == N_LOOP_BUFFERS,
               "a name for every loop buffer");
 
@@ -997,7 +1002,8 @@ struct LoopObject {
   void* buf[N_LOOP_BUFFERS];
   Py_ssize_t len[N_LOOP_BUFFERS];  // items of each buffer (0 for None)
   Py_ssize_t nq, nv, rows, substeps, n_plain, n_cont, n_motor, n_watched, cs_applied, ss_fault;
-  bool feed_applied, limited;
+  Py_ssize_t delay, n_quantised;  // the sensor's delay [periods] and its quantised coordinates
+  bool feed_applied, limited, sensed;  // sensed: the controller reads a measurement
   double velocity_bound, dt;
   // the Pinocchio plant's time-only disturbance at each substep's three stage times
   // (periods block_first … block_first + block_n − 1, substeps, 3, nv) during a run(), or null
@@ -1057,13 +1063,25 @@ bool loop_check_common(const LoopObject* self) {
       {L_REC_DHAT, rows * nv, true}, {L_REC_DHAT2, rows * nv, true},
       {L_REC_P, rows * nv, true}, {L_REC_BETA, rows * nv, true}, {L_TAU, nv, false},
       {L_APPLIED_IN, nv, false}, {L_DHAT, nv, true}, {L_DHAT2, nv, true},
-      {L_PLANT_Q, nq, false}, {L_PLANT_V, nv, false}, {L_PLANT_APPLIED, nv, false}};
+      {L_PLANT_Q, nq, false}, {L_PLANT_V, nv, false}, {L_PLANT_APPLIED, nv, false},
+      {L_RESOLUTION, self->n_quantised, true}, {L_NOISE_Q, rows * nv, true},
+      {L_NOISE_V, rows * nv, true}};
   if (!loop_sizes(self, wants, sizeof(wants) / sizeof(wants[0]))) return false;
+  const std::int64_t* quantised = loop_buf<std::int64_t>(self, L_QUANTISED);
+  for (Py_ssize_t i = 0; i < self->n_quantised; ++i) {
+    if (quantised[i] < 0 || quantised[i] >= nq) {
+      PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: a quantised index out of range");
+      return false;
+    }
+  }
   const bool pairs = (self->buf[L_REC_DHAT] == nullptr) == (self->buf[L_DHAT] == nullptr) &&
                      (self->buf[L_REC_DHAT2] == nullptr) == (self->buf[L_DHAT2] == nullptr) &&
                      (self->buf[L_REC_P] == nullptr) == (self->buf[L_REC_BETA] == nullptr) &&
-                     (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr);
-  if (!pairs || self->cs_applied < 0 || self->cs_applied >= self->len[L_CS] ||
+                     (self->buf[L_REC_D] == nullptr) == (self->buf[L_VISCOUS] == nullptr) &&
+                     (self->buf[L_QUANTISED] == nullptr) == (self->buf[L_RESOLUTION] == nullptr);
+  // the momentum records are of the true state, which a sensed step does not see
+  const bool momentum_ok = !self->sensed || self->buf[L_REC_P] == nullptr;
+  if (!pairs || !momentum_ok || self->delay < 0 || self->delay >= rows || self->cs_applied < 0 || self->cs_applied >= self->len[L_CS] ||
       self->ss_fault < 0 || self->ss_fault >= self->len[L_SS]) {
     PyErr_SetString(PyExc_ValueError, "absmc._native.Loop: inconsistent optional buffers");
     return false;
@@ -1194,18 +1212,18 @@ bool loop_take_buffers(LoopObject* self, PyObject* buffers) {
 
 // Loop(step, plant, buffers, sizes, velocity_bound, dt): ``plant`` as loop_take_plant takes it;
 // ``buffers`` a dict of every LOOP_BUFFERS name of that plant (no other); ``sizes`` (rows,
-// substeps, feed_applied, limited, cs_applied, ss_fault): samples recorded, the plant's steps
-// per period, whether the observer takes the applied τ after a clipped period, whether the
-// plant limits τ, and the indices of the applied-torque flag in cs and of the fault in ss;
-// ``dt`` the control period h [s].
+// substeps, feed_applied, limited, cs_applied, ss_fault, delay): samples recorded, the plant's
+// steps per period, whether the observer takes the applied τ after a clipped period, whether
+// the plant limits τ, the indices of the applied-torque flag in cs and of the fault in ss,
+// and the sensor's delay [periods]; ``dt`` the control period h [s].
 int loop_init(LoopObject* self, PyObject* args, PyObject*) {
   PyObject *step_o, *plant_o, *buffers_o;
-  Py_ssize_t rows, substeps, cs_applied, ss_fault;
+  Py_ssize_t rows, substeps, cs_applied, ss_fault, delay;
   int feed, limited;
   double bound, dt;
-  if (!PyArg_ParseTuple(args, "O!OO!(nnppnn)dd", &StepType, &step_o, &plant_o, &PyDict_Type,
+  if (!PyArg_ParseTuple(args, "O!OO!(nnppnnn)dd", &StepType, &step_o, &plant_o, &PyDict_Type,
                         &buffers_o, &rows, &substeps, &feed, &limited, &cs_applied, &ss_fault,
-                        &bound, &dt))
+                        &delay, &bound, &dt))
     return -1;
   if (self->step != nullptr) {
     PyErr_SetString(PyExc_TypeError, "absmc._native.Loop is initialised once");
@@ -1228,6 +1246,10 @@ int loop_init(LoopObject* self, PyObject* args, PyObject*) {
   self->n_cont = self->len[L_CONT_ADR];
   self->n_motor = self->len[L_MOTOR_CTRL];
   self->n_watched = self->len[L_WATCHED];
+  self->n_quantised = self->len[L_QUANTISED];
+  self->delay = delay;
+  self->sensed = delay > 0 || self->n_quantised > 0 || self->buf[L_NOISE_Q] != nullptr ||
+                 self->buf[L_NOISE_V] != nullptr;
   self->cs_applied = cs_applied;
   self->ss_fault = ss_fault;
   self->feed_applied = feed != 0;
@@ -1388,24 +1410,63 @@ void loop_momentum(const LoopObject* self, const double* v, double* p, double* b
   }
 }
 
-// Sample k: the state recorded, the controller's Step (on the applied τ after a clipped
-// period), its τ, d̂, D̂ and the momentum terms recorded, and the sample's disturbance (the
-// kernels.add_forcing sum at τ = 0) into ``d`` and its record. DONE, or PYTHON_SAMPLE (the
-// Step refused the sample: nothing of it committed), BAD_TORQUE or FAULTED (LoopStop).
-int loop_sample(LoopObject* self, Py_ssize_t k, bool clipped, double* d) {
+// The measurement of sample k into (q_m, q̇_m) (absmc/sensors.py SensorStream.measure): the
+// recorded state of sample j = max(0, k − delay), its quantised coordinates rounded to their
+// encoder steps (np.round: half to even), plus row j of the noise, q ⊕ noise by
+// pin::integrate off a vector space. ``scratch``: nq values.
+void loop_measure(const LoopObject* self, Py_ssize_t k, double* q_m, double* v_m,
+                  double* scratch) {
+  const Py_ssize_t nq = self->nq, nv = self->nv, j = k > self->delay ? k - self->delay : 0;
+  const double *q = loop_buf<double>(self, L_REC_Q) + j * nq,
+               *v = loop_buf<double>(self, L_REC_V) + j * nv;
+  std::copy(q, q + nq, q_m);
+  std::copy(v, v + nv, v_m);
+  const std::int64_t* quantised = loop_buf<std::int64_t>(self, L_QUANTISED);
+  const double* resolution = loop_buf<double>(self, L_RESOLUTION);
+  for (Py_ssize_t i = 0; i < self->n_quantised; ++i) {
+    double& x = q_m[quantised[i]];
+    x = std::nearbyint(x / resolution[i]) * resolution[i];
+  }
+  if (const double* noise = loop_buf<double>(self, L_NOISE_Q)) {
+    noise += j * nv;
+    if (self->step->vector_space) {
+      for (Py_ssize_t i = 0; i < nv; ++i) q_m[i] = q_m[i] + noise[i];
+    } else {
+      std::copy(q_m, q_m + nq, scratch);
+      using Vec = Eigen::Map<const Eigen::VectorXd>;
+      Eigen::Map<Eigen::VectorXd> out(q_m, nq);
+      pin::integrate(*self->step->owner->model, Vec(scratch, nq), Vec(noise, nv), out);
+    }
+  }
+  if (const double* noise = loop_buf<double>(self, L_NOISE_V))
+    for (Py_ssize_t i = 0; i < nv; ++i) v_m[i] = v_m[i] + noise[j * nv + i];
+}
+
+// Sample k: the state recorded, the controller's Step at it or at its measurement (on the
+// applied τ after a clipped period), its τ, d̂, D̂ and the momentum terms recorded, and the
+// sample's disturbance (the kernels.add_forcing sum at τ = 0) into ``d`` and its record.
+// DONE, or PYTHON_SAMPLE (the Step refused the sample: nothing of it committed), BAD_TORQUE
+// or FAULTED (LoopStop). ``measured``: scratch of 2 nq + nv values.
+int loop_sample(LoopObject* self, Py_ssize_t k, bool clipped, double* d, double* measured) {
   const Py_ssize_t nq = self->nq, nv = self->nv;
   const double *q = loop_buf<double>(self, L_PLANT_Q), *v = loop_buf<double>(self, L_PLANT_V);
   const double* tau = loop_buf<double>(self, L_TAU);
   double* cs = loop_buf<double>(self, L_CS);
   std::copy(q, q + nq, loop_buf<double>(self, L_REC_Q) + k * nq);
   std::copy(v, v + nv, loop_buf<double>(self, L_REC_V) + k * nv);
+  const double *q_in = q, *v_in = v;
+  if (self->sensed) {
+    loop_measure(self, k, measured, measured + nq, measured + nq + nv);
+    q_in = measured;
+    v_in = measured + nq;
+  }
   if (clipped) {  // the observer takes what was applied (docs/design.md §9)
     const double* applied = loop_buf<double>(self, L_PLANT_APPLIED);
     std::copy(applied, applied + nv, loop_buf<double>(self, L_APPLIED_IN));
     cs[self->cs_applied] = 1.0;
   }
   const std::int64_t status = step_compute(
-      self->step, q, v, loop_buf<double>(self, L_Q_REF) + k * nq,
+      self->step, q_in, v_in, loop_buf<double>(self, L_Q_REF) + k * nq,
       loop_buf<double>(self, L_V_REF) + k * nv, loop_buf<double>(self, L_A_REF) + k * nv);
   if (status != 0) {
     cs[self->cs_applied] = 0.0;  // as refused(): the Python loop gives it again
@@ -1489,13 +1550,13 @@ PyObject* loop_run(LoopObject* self, PyObject* const* args, Py_ssize_t nargs) {
   double *q = loop_buf<double>(self, L_PLANT_Q), *v = loop_buf<double>(self, L_PLANT_V),
          *applied = loop_buf<double>(self, L_PLANT_APPLIED);
   const double* tau = loop_buf<double>(self, L_TAU);
-  std::vector<double> d(self->nv), scratch(2 * self->nv);
+  std::vector<double> d(self->nv), scratch(2 * self->nv), measured(2 * self->nq + self->nv);
   const bool disturbed = loop_buf<double>(self, L_VISCOUS) != nullptr;
   bool clipped = clipped_in != 0, saturated = false;
   Py_ssize_t violations = 0, k = k0;
   int stop = DONE;
   for (; k < k1; ++k) {
-    stop = loop_sample(self, k, clipped, d.data());
+    stop = loop_sample(self, k, clipped, d.data(), measured.data());
     if (stop != DONE) break;
     stop = self->plant == RK4
                ? rk4_period(self, k, tau, disturbed ? d.data() : nullptr, q, v, applied,

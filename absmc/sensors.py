@@ -10,7 +10,6 @@ measurement of it.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,9 +89,9 @@ class Sensor:
         return not (self.q_noise_std or self.v_noise_std or self.encoder_counts
                     or self.delay_steps)
 
-    def stream(self, robot: Robot) -> SensorStream:
-        """A fresh measurement stream for one run on ``robot``."""
-        return SensorStream(self, robot)
+    def stream(self, robot: Robot, rows: int) -> SensorStream:
+        """The measurements of one run of ``rows`` samples on ``robot``."""
+        return SensorStream(self, robot, rows)
 
 
 #: Pinocchio joint types quantised as revolute encoders (one angle coordinate).
@@ -103,55 +102,67 @@ IDEAL = Sensor()
 
 
 class SensorStream:
-    """The measurements of one run, in order; keeps the noise generator and the delay line.
+    """The measurements of one run of ``rows`` samples, read from the run's records.
 
-    The noise is drawn :data:`NOISE_BLOCK` samples at a time, in the order a draw per
-    sample would take it (q's nv values, then q̇'s), so a seed gives the same noise
-    whatever the block.
+    The measurement of sample k is that of sample j = max(0, k − delay): its recorded
+    state, revolute positions rounded to encoder counts, plus row j of the noise (before
+    the delay line fills, the controller sees the first sample). The noise of the whole run
+    is drawn before it starts, :data:`NOISE_BLOCK` samples at a time in the order a draw per
+    sample would take it (q's nv values, then q̇'s), so a seed gives the same noise whatever
+    the block, and a sample measures the same in simulate's Python loop and in the compiled
+    one (``absmc._native.Loop`` takes these arrays; docs/design.md §8.7).
+
+    Attributes:
+        delay: Control periods between a sample and its measurement.
+        quantised: Indices in q of the revolute coordinates rounded (int64; empty: none).
+        resolution: Their encoder step 2π / counts [rad], one per index.
+        q_noise: The noise added to each sample's q (rows, nv) [rad] or [m], or ``None``.
+        v_noise: The same for q̇ (rows, nv) [rad/s] or [m/s], or ``None``.
     """
 
-    def __init__(self, sensor: Sensor, robot: Robot):
-        self.sensor = sensor
-        self.robot = robot
-        self._rng = np.random.default_rng(sensor.seed)
-        self._line: deque = deque()
+    def __init__(self, sensor: Sensor, robot: Robot, rows: int):
+        self.sensor, self.robot = sensor, robot
+        self.delay = int(sensor.delay_steps)
         m = robot.model
-        self._quantised = np.array([m.joints[i].idx_q for i in range(1, m.njoints)
-                                    if m.joints[i].shortname() in REVOLUTE], dtype=int)
-        widths = (robot.nv if sensor.q_noise_std else 0, robot.nv if sensor.v_noise_std else 0)
-        self._q_noise = slice(0, widths[0])
-        self._v_noise = slice(widths[0], sum(widths))
-        self._scale = np.repeat([sensor.q_noise_std, sensor.v_noise_std], widths)
-        self._noise = np.empty((0, self._scale.size))
-        self._next = 0
+        self.quantised = np.array([m.joints[i].idx_q for i in range(1, m.njoints)
+                                   if sensor.encoder_counts
+                                   and m.joints[i].shortname() in REVOLUTE], dtype=np.int64)
+        step = 2 * np.pi / sensor.encoder_counts if sensor.encoder_counts else 0.0
+        self.resolution = np.full(self.quantised.size, step)
+        self.q_noise, self.v_noise = _noise(sensor, robot.nv, rows)
         self._vector_space = robot.is_vector_space
 
-    def measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The (q, q̇) the controller sees at this sample, given the plant's true state."""
-        s = self.sensor
-        q_m = q
-        if s.encoder_counts and self._quantised.size:
-            res = 2 * np.pi / s.encoder_counts
-            q_m = q.copy()
-            q_m[self._quantised] = np.round(q_m[self._quantised] / res) * res
-        if self._scale.size:
-            if self._next == len(self._noise):
-                self._noise = self._rng.standard_normal((NOISE_BLOCK, self._scale.size))
-                self._noise *= self._scale
-                self._next = 0
-            noise = self._noise[self._next]
-            self._next += 1
-            if s.q_noise_std:
-                dq = noise[self._q_noise]
-                q_m = q_m + dq if self._vector_space else self.robot.integrate(q_m, dq)
-            v_m = v + noise[self._v_noise] if s.v_noise_std else v
-        else:
-            v_m = v
-        q_m = q_m.copy() if q_m is q else q_m
-        v_m = v_m.copy() if v_m is v else v_m
-        if not s.delay_steps:
-            return q_m, v_m
-        self._line.append((q_m, v_m))
-        if len(self._line) > s.delay_steps:
-            return self._line.popleft()
-        return self._line[0]  # before the line fills: the oldest sample there is
+    def measure(self, k: int, rec_q: np.ndarray, rec_v: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The (q, q̇) the controller sees at sample k, from the true states recorded so far.
+
+        ``rec_q`` and ``rec_v`` hold the plant's states (rows, nq) and (rows, nv) up to row k;
+        the arrays returned are new.
+        """
+        j = max(0, k - self.delay)
+        q_m, v_m = rec_q[j].copy(), rec_v[j].copy()
+        if self.quantised.size:
+            res = self.resolution
+            q_m[self.quantised] = np.round(q_m[self.quantised] / res) * res
+        if self.q_noise is not None:
+            dq = self.q_noise[j]
+            q_m = q_m + dq if self._vector_space else self.robot.integrate(q_m, dq)
+        if self.v_noise is not None:
+            v_m = v_m + self.v_noise[j]
+        return q_m, v_m
+
+
+def _noise(sensor: Sensor, nv: int, rows: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The scaled noise on q and on q̇ of ``rows`` samples (rows, nv) each, ``None`` where none."""
+    widths = (nv if sensor.q_noise_std else 0, nv if sensor.v_noise_std else 0)
+    width = sum(widths)
+    if not width:
+        return None, None
+    rng = np.random.default_rng(sensor.seed)
+    scale = np.repeat([sensor.q_noise_std, sensor.v_noise_std], widths)
+    blocks = [rng.standard_normal((NOISE_BLOCK, width)) * scale
+              for _ in range(-(-rows // NOISE_BLOCK))]
+    noise = np.concatenate(blocks)[:rows]
+    q_noise = np.ascontiguousarray(noise[:, :widths[0]]) if widths[0] else None
+    v_noise = np.ascontiguousarray(noise[:, widths[0]:]) if widths[1] else None
+    return q_noise, v_noise

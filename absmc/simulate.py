@@ -207,16 +207,19 @@ def _check_run(controller: Controller, duration: float) -> None:
         raise ConfigurationError(f"control period dt = {h} s is longer than the run ({duration} s)")
 
 
-def _records(model: Robot, reference: Reference, duration: float, h: float
-             ) -> tuple[int, np.ndarray, dict]:
+def _records(model: Robot, reference: Reference, duration: float, h: float,
+             sensor: Sensor | None) -> tuple[int, np.ndarray, dict]:
     """N, the sample times and the empty records of a run, the reference sampled in them.
 
     Raises:
-        ConfigurationError: The records would take more than :data:`MAX_RECORD_BYTES`.
+        ConfigurationError: The records (and the sensor's noise) would take more than
+            :data:`MAX_RECORD_BYTES`.
     """
     n_steps = int(round(duration / h))
     rows = n_steps + 1
-    record = rows * 8 * (2 * model.nq + 10 * model.nv + 1)  # the result's arrays [bytes]
+    noisy = 0 if sensor is None else bool(sensor.q_noise_std) + bool(sensor.v_noise_std)
+    # the result's arrays and the noise drawn for the run [bytes]
+    record = rows * 8 * (2 * model.nq + (10 + noisy) * model.nv + 1)
     if record > MAX_RECORD_BYTES:
         raise ConfigurationError(
             f"duration = {duration:g} s at dt = {h:g} s is {rows:.3g} samples: the result would "
@@ -237,12 +240,12 @@ def _start(controller: Controller, reference: Reference, plant: Plant, duration:
     if (plant.nq, plant.nv) != (model.nq, model.nv):
         raise ShapeError(f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model "
                          f"has nq={model.nq}, nv={model.nv}")
-    n_steps, t_rec, rec = _records(model, reference, duration, h)
+    n_steps, t_rec, rec = _records(model, reference, duration, h, sensor)
     q = model.check_q(rec["q_ref"][0] if q0 is None else q0, "q0").copy()
     v = model.check_v(np.zeros(model.nv) if v0 is None else v0, "v0").copy()
     if sensor is not None:
         sensor.check_run(duration, h)  # a delay the run is too short for
-    stream = None if sensor is None or sensor.ideal else sensor.stream(model)
+    stream = None if sensor is None or sensor.ideal else sensor.stream(model, n_steps + 1)
     plant.reset(q, v, periods=n_steps)
     controller.reset(q, v, tau0=_holding_torque(plant, model))  # bumpless (§8.5)
     # d̂ and D̂ as buffers the controller updates in place, else read after each step
@@ -257,7 +260,7 @@ def _start(controller: Controller, reference: Reference, plant: Plant, duration:
     momentum = plant.lumped_records(n_steps + 1)  # filled by a compiled loop, if any
     # the periods in one compiled loop where the plant has one (docs/design.md §8.7)
     fast = plant.compiled_periods(controller, rec, feed_applied=feed_applied,
-                                  sensed=stream is not None, momentum=momentum)
+                                  sensor=stream, momentum=momentum)
     return _Run(n_steps, t_rec, t_rec.tolist(), rec, stream, live, disturbed,
                 bool(np.isfinite(plant.effort_limit).any()), momentum, fast)
 
@@ -316,7 +319,7 @@ def _python_periods(controller: Controller, plant: Plant, run: _Run, k0: int, k1
         t, q_d, v_d, a_d = times[k], q_refs[k], v_refs[k], a_refs[k]
         rec_q[k], rec_v[k] = q, v = plant.q, plant.v
         if stream is not None:
-            q, v = stream.measure(q, v)
+            q, v = stream.measure(k, rec_q, rec_v)
         try:
             if clipped:  # the observer takes what was applied (docs/design.md §9)
                 tau = controller(q, v, q_d, v_d, a_d, tau_applied=plant.tau_applied)

@@ -466,7 +466,8 @@ def bench_trial(rounds: int, duration: float | None = None) -> dict:
     plant, simulate with its recording, the metrics, J) and :func:`_cell_stepping` of the
     same cell timed one after the other in each of ``rounds`` rounds (3 to 9), seeds 0, 1,
     …; the ratio is the median of per-round ratios. noise_delay's trial has a sensor
-    model, which simulate runs in its Python loop (absmc.plants.compiled_loop.why_not).
+    model (noise, a period's delay), which the compiled loop measures as simulate's Python
+    loop does (absmc.sensors.SensorStream); its stepping has none.
     """
     import warnings
 

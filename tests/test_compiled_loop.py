@@ -16,6 +16,7 @@ from absmc import forcing
 from absmc.compiled import bridge
 from absmc.plants import PinocchioPlant, pinocchio_loop
 from absmc.safety import Safety
+from absmc.sensors import Sensor
 from absmc.track import track_setup
 
 pytestmark = pytest.mark.skipif(not hasattr(bridge._native, "Loop"),
@@ -123,6 +124,43 @@ def test_a_refused_sample_goes_to_the_python_loop(robots):
     assert result.t[-1] == pytest.approx(0.5)
 
 
+#: A sensor of all it models: encoder counts, noise on q and q̇, a delay of two periods.
+SENSOR = Sensor(q_noise_std=1e-4, v_noise_std=1e-3, encoder_counts=2**14, delay_steps=2, seed=3)
+
+
+@pytest.mark.parametrize("sensor", [SENSOR, Sensor(delay_steps=1),
+                                    Sensor(v_noise_std=1e-2, seed=1)])
+def test_a_sensor_measures_alike_in_both_loops(robots, sensor):
+    robot = robots["ur5"]
+    setup = track_setup(robot, 0, 0.4)
+
+    def plant():
+        return PinocchioPlant(robot.with_payload(1.0), 1e-3, disturbance=setup.disturbance,
+                              torque_limit=np.array([150, 150, 150, 28, 28, 28.0]))
+    result = both(plant, lambda: absmc.NDOABSMC(robot), setup.reference, 0.4, q0=setup.q0,
+                  sensor=sensor)
+    exact, _ = run(plant, lambda: absmc.NDOABSMC(robot), setup.reference, 0.4, True,
+                   q0=setup.q0)
+    assert np.abs(result.tau - exact.tau).max() > 1e-6  # the controller saw the measurement
+
+
+def test_a_sensor_on_continuous_joints_measures_on_the_circle(robots):
+    robot = robots["kinova"]
+    reference = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
+    both(lambda: PinocchioPlant(robot, 1e-3, disturbance=absmc.ViscousFriction(1.5)),
+         lambda: absmc.NDOABSMC(robot), reference, 0.3,
+         sensor=Sensor(q_noise_std=1e-3, encoder_counts=4096, delay_steps=1, seed=2))
+
+
+def test_a_sensed_sample_refused_goes_to_the_python_loop_and_back(robots):
+    """The measurement is of the sample, whichever loop runs it: the held run is the same."""
+    robot = robots["ur5"]
+    result = both(lambda: PinocchioPlant(robot, 1e-3, torque_limit=True),
+                  lambda: absmc.NDOABSMC(robot, safety=Safety()), GapReference(robot), 0.5,
+                  sensor=SENSOR)
+    assert result.t[-1] == pytest.approx(0.5)
+
+
 @pytest.mark.parametrize("robot_name", ["ur5", "kinova"])
 def test_divergence_is_the_same_error(robots, robot_name):
     robot = robots[robot_name]
@@ -148,14 +186,13 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
 
     plain = PinocchioPlant(robot, 1e-3)
     cases = {
-        "a sensor model": (plain, absmc.NDOABSMC(robot), True),
-        "overrides __call__": (plain, Logged(robot), False),
+        "overrides __call__": (plain, Logged(robot)),
         "state-dependent": (PinocchioPlant(robot, 1e-3, disturbance=absmc.ViscousFriction(1.0)
-                                           + StateTerm()), absmc.NDOABSMC(robot), False),
+                                           + StateTerm()), absmc.NDOABSMC(robot)),
     }
-    for needle, (plant, ctrl, sensed) in cases.items():
-        assert needle in pinocchio_loop.why_not(*reset(plant, ctrl), sensed)
-    assert pinocchio_loop.why_not(*reset(plain, absmc.NDOABSMC(robot)), False) == ""
+    for needle, (plant, ctrl) in cases.items():
+        assert needle in pinocchio_loop.why_not(*reset(plant, ctrl))
+    assert pinocchio_loop.why_not(*reset(plain, absmc.NDOABSMC(robot))) == ""
 
 
 def test_the_loop_refuses_what_does_not_fit(robots):
@@ -176,7 +213,7 @@ def test_the_loop_refuses_what_does_not_fit(robots):
     with pytest.raises(ValueError, match="does not cover"):
         loop._loop.run(0, 10, False, block[:5], first)  # periods 5 … 9 not in it
     assert loop.run(0, 10, False)[0] == 10  # as built, it runs
-    sizes = (rows, plant.substeps, True, True, 0, 0)
+    sizes = (rows, plant.substeps, True, True, 0, 0, 0)
     buffers = {**loop.buffers, "limit": np.ones(robot.nv)}
     with pytest.raises(ValueError, match="'limit' holds"):
         native.Loop(ctrl.native_step, plant._native.plant, {**buffers, "limit": np.ones(3)},
@@ -189,3 +226,18 @@ def test_the_loop_refuses_what_does_not_fit(robots):
     with pytest.raises(ValueError, match="do not fit"):
         native.Loop(ctrl.native_step, other._native.plant, buffers, sizes, 1e3, 1e-3)
     assert native.Loop(ctrl.native_step, plant._native.plant, buffers, sizes, 1e3, 1e-3)
+    # the sensor's: a delay the run is too short for, an index past q, momentum records of
+    # the true state while the step sees a measurement
+    with pytest.raises(ValueError, match="inconsistent"):
+        native.Loop(ctrl.native_step, plant._native.plant, buffers, sizes[:-1] + (rows,), 1e3,
+                    1e-3)
+    with pytest.raises(ValueError, match="out of range"):
+        native.Loop(ctrl.native_step, plant._native.plant,
+                    {**buffers, "quantised": np.array([robot.nq]), "resolution": np.ones(1)},
+                    sizes, 1e3, 1e-3)
+    p, beta = np.zeros((rows, robot.nv)), np.zeros((rows, robot.nv))
+    with pytest.raises(ValueError, match="inconsistent"):
+        native.Loop(ctrl.native_step, plant._native.plant,
+                    {**buffers, "rec_p": p, "rec_beta": beta}, sizes[:-1] + (1,), 1e3, 1e-3)
+    assert native.Loop(ctrl.native_step, plant._native.plant,
+                       {**buffers, "rec_p": p, "rec_beta": beta}, sizes, 1e3, 1e-3)

@@ -139,6 +139,20 @@ def test_a_held_measurement_is_the_safety_layers_in_both(robots):
     assert result.t[-1] == pytest.approx(0.5)
 
 
+@pytest.mark.parametrize("safety", [None, Safety()])
+def test_a_sensor_measures_alike_in_both_loops(robots, safety):
+    """Encoder counts, noise and delay; with a safety layer, a refused sample held too."""
+    robot = robots["ur5"]
+    setup = track_setup(robot, 0, 0.4)
+    reference = setup.reference if safety is None else GapReference(robot)
+    sensor = Sensor(q_noise_std=1e-5, v_noise_std=1e-4, encoder_counts=2**16, delay_steps=1,
+                    seed=3)
+    both(lambda: MujocoPlant.from_robot(robot.with_payload(1.0), 1e-3,
+                                        disturbance=setup.disturbance, substeps=2),
+         lambda: absmc.NDOABSMC(robot, safety=safety), reference, 0.4,
+         q0=setup.q0 if safety is None else None, sensor=sensor)
+
+
 def test_divergence_is_the_same_error(robots):
     robot = robots["ur5"]
     reference = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
@@ -170,7 +184,6 @@ def test_a_mujoco_error_is_a_plant_error_not_the_end_of_the_process(arm3):
 
 def test_runs_it_does_not_know_take_the_python_loop(robots):
     robot = robots["ur5"]
-    reference = absmc.SinusoidReference(0.2, 1.0, center=robot.q_home, robot=robot)
 
     class Logged(absmc.NDOABSMC):
         def __call__(self, *args, **kwargs):
@@ -178,23 +191,16 @@ def test_runs_it_does_not_know_take_the_python_loop(robots):
 
     plant = MujocoPlant.from_robot(robot, 1e-3, substeps=2)
     plant.reset(robot.q_home, np.zeros(robot.nv))
-    cases = {
-        "a sensor model": (absmc.NDOABSMC(robot), True, plant),
-        "overrides __call__": (Logged(robot), False, plant),
-    }
-    for needle, (ctrl, sensed, p) in cases.items():
-        ctrl.reset(robot.q_home, np.zeros(robot.nv))
-        assert needle in mujoco_loop.why_not(p, ctrl, sensed)
+    ctrl = Logged(robot)
+    ctrl.reset(robot.q_home, np.zeros(robot.nv))
+    assert "overrides __call__" in mujoco_loop.why_not(plant, ctrl)
     state_dependent = MujocoPlant.from_robot(
         robot, 1e-3, substeps=2,
         disturbance=absmc.ViscousFriction(1.0) + StateTerm())
     state_dependent.reset(robot.q_home, np.zeros(robot.nv))
     ctrl = absmc.NDOABSMC(robot)
     ctrl.reset(robot.q_home, np.zeros(robot.nv))
-    assert "state-dependent" in mujoco_loop.why_not(state_dependent, ctrl, False)
-    noisy = absmc.simulate(absmc.NDOABSMC(robot), reference, duration=0.2, plant=plant,
-                           sensor=Sensor(q_noise_std=1e-4, seed=1))
-    assert np.isfinite(noisy.q).all()
+    assert "state-dependent" in mujoco_loop.why_not(state_dependent, ctrl)
 
 
 def test_the_loop_refuses_buffers_it_would_write_past(robots):
@@ -213,7 +219,7 @@ def test_the_loop_refuses_buffers_it_would_write_past(robots):
     buffers = loop.buffers
     args = (ctrl.native_step, (mujoco_private.loop_functions(), plant.model, plant.data,
                                mujoco_private.raw_pointers(plant.model, plant.data)))
-    sizes = (rows, 2, True, False, 0, 0)
+    sizes = (rows, 2, True, False, 0, 0, 0)
     rest = (1e3, 1e-3)
     for name, bad, says in (("dof", np.array([0, 1, 2, 3, 4, 99]), "index maps"),  # past qvel
                             ("rec_tau", np.zeros((rows - 1, robot.nv)), "'rec_tau' holds"),

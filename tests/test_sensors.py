@@ -34,10 +34,15 @@ def test_noise_is_seeded(ur5):
     assert np.abs(a.tau - _run(ur5).tau).max() > 1e-6
 
 
+def _measure(stream, q, v, k=0):
+    """Sample k's measurement, every recorded state up to k being (q, v)."""
+    return stream.measure(k, np.tile(q, (k + 1, 1)), np.tile(v, (k + 1, 1)))
+
+
 def test_quantisation_rounds_revolute_angles_to_encoder_counts(ur5):
-    stream = Sensor(encoder_counts=4096).stream(ur5)
+    stream = Sensor(encoder_counts=4096).stream(ur5, 1)
     q = np.array([0.1234, -1.0, 2.0, 0.3, 0.0001, 3.0])
-    q_m, v_m = stream.measure(q, np.ones(6))
+    q_m, v_m = _measure(stream, q, np.ones(6))
     res = 2 * np.pi / 4096
     np.testing.assert_allclose(q_m / res, np.round(q / res), atol=1e-9)
     assert np.abs(q_m - q).max() <= res / 2 + 1e-15
@@ -45,15 +50,15 @@ def test_quantisation_rounds_revolute_angles_to_encoder_counts(ur5):
 
 
 def test_delay_returns_the_sample_of_the_previous_period(ur5):
-    stream = Sensor(delay_steps=1).stream(ur5)
-    samples = [np.full(6, float(k)) for k in range(4)]
-    seen = [stream.measure(q, q)[0][0] for q in samples]
+    stream = Sensor(delay_steps=1).stream(ur5, 4)
+    samples = np.repeat(np.arange(4.0)[:, None], 6, axis=1)
+    seen = [stream.measure(k, samples, samples)[0][0] for k in range(4)]
     assert seen == [0.0, 0.0, 1.0, 2.0]
 
 
 def test_noise_on_a_continuous_joint_stays_on_the_circle():
     r = absmc.load_robot("double_pendulum_continuous")
-    q_m, _ = Sensor(q_noise_std=0.1, seed=1).stream(r).measure(r.neutral(), np.zeros(r.nv))
+    q_m, _ = _measure(Sensor(q_noise_std=0.1, seed=1).stream(r, 1), r.neutral(), np.zeros(r.nv))
     np.testing.assert_allclose(q_m[0::2] ** 2 + q_m[1::2] ** 2, 1.0, atol=1e-12)
 
 

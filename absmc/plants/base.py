@@ -11,6 +11,7 @@ if TYPE_CHECKING:
     from absmc.controllers.base import Controller
     from absmc.plants.compiled_loop import CompiledPeriods
     from absmc.robot import Robot
+    from absmc.sensors import SensorStream
 
 
 class Plant(ABC):
@@ -104,14 +105,15 @@ class Plant(ABC):
         return None
 
     def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
-                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         sensor: SensorStream | None = None,
+                         momentum: tuple[np.ndarray, np.ndarray] | None = None
                          ) -> CompiledPeriods | None:
         """:func:`absmc.simulate`'s periods on this plant as one compiled loop, or ``None``.
 
         Called after both resets. A plant that can run the whole period (controller,
-        records, its own step) compiled returns an object whose ``run(k0, k1, clipped)``
-        does so (:class:`absmc.plants.mujoco_loop.CompiledPeriods`); ``None`` (the default)
-        leaves the periods to simulate's Python loop.
+        records, the sensor's measurements, its own step) compiled returns an object whose
+        ``run(k0, k1, clipped)`` does so (:class:`absmc.plants.mujoco_loop.CompiledPeriods`);
+        ``None`` (the default) leaves the periods to simulate's Python loop.
         """
         return None
 

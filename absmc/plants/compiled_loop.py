@@ -3,8 +3,10 @@
 A period of :func:`absmc.simulate` in Python is some twenty calls (the controller, the
 plant's saturation, its steps, recording); on a 6-joint arm they cost about as much as the
 compiled control step and the plant's own stepping together. ``absmc._native.Loop`` runs
-the same periods in C++: the controller's compiled step (its Pinocchio passes and stages),
-every record of the run, then the plant's period: the Pinocchio plant's saturation and RK4
+the same periods in C++: the sample's record and its measurement (the sensor's delay,
+quantisation and noise, :class:`absmc.sensors.SensorStream`'s arrays), the controller's
+compiled step (its Pinocchio passes and stages), every record of the run, then the plant's
+period: the Pinocchio plant's saturation and RK4
 steps (:mod:`absmc.plants.pinocchio_loop`) or MuJoCo's ranges and ``mj_step``
 (:mod:`absmc.plants.mujoco_loop`). The arithmetic is the Python loop's term for term, so
 both give the same numbers (tests/test_compiled_loop.py, tests/test_mujoco_loop.py).
@@ -12,7 +14,7 @@ both give the same numbers (tests/test_compiled_loop.py, tests/test_mujoco_loop.
 The loop's buffers go to C++ in one dict by name (``LOOP_BUFFERS`` in ``_native.cpp``): the
 ones here, common to every plant, and the plant's own. It runs when the run is one it
 knows (:func:`why_not`): the controller on the ``"native"`` path and not a subclass that
-changes ``__call__``, no sensor model; the plant says what else it needs. Otherwise, and for
+changes ``__call__``; the plant says what else it needs. Otherwise, and for
 any sample the compiled step refuses (a measurement the safety layer must hold, an input to
 convert), the Python loop runs.
 """
@@ -31,12 +33,13 @@ from absmc.safety.state import SS_FAULT
 if TYPE_CHECKING:
     from absmc.controllers.base import Controller
     from absmc.plants.base import RobotPlant
+    from absmc.sensors import SensorStream
 
 #: Why the C++ loop's ``run`` stopped (``enum LoopStop``).
 DONE, PYTHON_SAMPLE, FAULTED, BAD_PERIOD, MUJOCO_ERROR, BAD_TORQUE = range(6)
 
 
-def why_not(controller: Controller, sensed: bool) -> str:
+def why_not(controller: Controller) -> str:
     """Why a run of ``controller`` cannot take a compiled loop, or ``""`` when it can.
 
     What every plant's loop needs; a plant adds its own conditions.
@@ -52,8 +55,6 @@ def why_not(controller: Controller, sensed: bool) -> str:
         return f"{type(controller).__qualname__} overrides __call__"
     if controller.path.name != NATIVE or controller.native_step is None:
         return f"the controller's step runs on the {controller.path} path"
-    if sensed:
-        return "a sensor model measures the state"
     return ""
 
 
@@ -70,18 +71,23 @@ class CompiledPeriods:
         rec: simulate's records: ``q_ref``, ``v_ref``, ``a_ref``, ``q``, ``v``, ``tau``,
             ``tau_applied``, ``d``, ``d_hat``, ``D_hat`` (rows, nq or nv).
         feed_applied: Whether the observer takes the applied τ after a clipped period.
+        sensor: The run's measurements, or ``None``: the controller reads the plant's state.
         momentum: (p, β) records (rows, nv) of M q̇ and Cᵀ q̇ − G on the controller's model,
-            or ``None``.
+            or ``None``. The loop fills them from the controller's step, so only where it
+            steps at the true state: with a sensor they are left to be computed after the run.
     """
 
     def __init__(self, plant: RobotPlant, controller: Controller, rec: dict, *,
-                 feed_applied: bool, momentum: tuple[np.ndarray, np.ndarray] | None):
+                 feed_applied: bool, sensor: SensorStream | None = None,
+                 momentum: tuple[np.ndarray, np.ndarray] | None = None):
         self._plant, self._controller = plant, controller
         rows = len(rec["q"])
         self._applied = plant._tau_applied.copy()
         dhat, Dhat = controller.estimate_buffers()
         state = controller.state
         forcing = plant._forcing
+        if sensor is not None:
+            momentum = None  # the step's passes are at the measured state, not the true one
         buffers = {
             "viscous": None if forcing is None else forcing.viscous,
             "q_ref": rec["q_ref"], "v_ref": rec["v_ref"], "a_ref": rec["a_ref"],
@@ -93,7 +99,8 @@ class CompiledPeriods:
             "rec_beta": None if momentum is None else momentum[1],
             "tau": state.tau, "applied_in": state.frame.w[TAU_APPLIED], "cs": state.frame.s,
             "ss": state.safety.ss, "dhat": dhat, "Dhat": Dhat,
-            "plant_q": plant._q, "plant_v": plant._v, "plant_applied": self._applied}
+            "plant_q": plant._q, "plant_v": plant._v, "plant_applied": self._applied,
+            **_sensor_buffers(sensor)}
         part, plant_buffers, limited = self._plant_part(rows)
         # the loop holds these for its lifetime; it writes into the records, the plant's
         # and the controller's buffers (and MuJoCo's), and reads the rest (copies if need be)
@@ -101,7 +108,8 @@ class CompiledPeriods:
                          for name, array in {**buffers, **plant_buffers}.items()}
         self._loop = bridge._native.Loop(  # the buffers by name (LOOP_BUFFERS in C++)
             controller.native_step, part, self._buffers,
-            (rows, plant.substeps, bool(feed_applied), bool(limited), FS_APPLIED, SS_FAULT),
+            (rows, plant.substeps, bool(feed_applied), bool(limited), FS_APPLIED, SS_FAULT,
+             0 if sensor is None else sensor.delay),
             float(plant.velocity_bound), float(plant.dt))
 
     #: The plant's buffers that the loop writes into or that change under it.
@@ -168,6 +176,17 @@ class CompiledPeriods:
 _LIVE = frozenset({"rec_q", "rec_v", "rec_tau", "rec_applied", "rec_d", "rec_dhat", "rec_Dhat",
                    "rec_p", "rec_beta", "tau", "applied_in", "cs", "ss", "dhat", "Dhat",
                    "plant_q", "plant_v", "plant_applied"})
+
+
+def _sensor_buffers(sensor: SensorStream | None) -> dict[str, np.ndarray | None]:
+    """The sensor's arrays by the loop's names: quantised q indices and their steps, noise."""
+    if sensor is None or not sensor.quantised.size:
+        quantised = resolution = None
+    else:
+        quantised, resolution = sensor.quantised, sensor.resolution
+    return {"quantised": quantised, "resolution": resolution,
+            "noise_q": None if sensor is None else sensor.q_noise,
+            "noise_v": None if sensor is None else sensor.v_noise}
 
 
 def _input(name: str, array, *, live: bool):

@@ -103,6 +103,7 @@ if TYPE_CHECKING:
 
     from absmc.controllers.base import Controller
     from absmc.plants.compiled_loop import CompiledPeriods
+    from absmc.sensors import SensorStream
 
 __all__ = ["APPLIED_TOLERANCE", "AXIS_TOLERANCE", "MAX_SUBSTEPS", "HeldJoint", "MujocoPlant",
            "MujocoWarning", "parse_joint_map"]
@@ -358,7 +359,8 @@ class MujocoPlant(RobotPlant):
         return self._effort_limit.copy()
 
     def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
-                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         sensor: SensorStream | None = None,
+                         momentum: tuple[np.ndarray, np.ndarray] | None = None
                          ) -> CompiledPeriods | None:
         """The run's periods in one compiled loop (:mod:`absmc.plants.mujoco_loop`), or None.
 
@@ -366,10 +368,10 @@ class MujocoPlant(RobotPlant):
         """
         from absmc.plants import mujoco_loop
 
-        if mujoco_loop.why_not(self, controller, sensed):
+        if mujoco_loop.why_not(self, controller):
             return None
         return mujoco_loop.MujocoPeriods(self, controller, rec, feed_applied=feed_applied,
-                                         momentum=momentum)
+                                         sensor=sensor, momentum=momentum)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ after the plant's ranges (ctrl, force, actuator force); τ itself within them."""

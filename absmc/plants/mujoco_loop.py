@@ -32,9 +32,9 @@ if TYPE_CHECKING:
     from absmc.plants.mujoco import MujocoPlant
 
 
-def why_not(plant: MujocoPlant, controller: Controller, sensed: bool) -> str:
+def why_not(plant: MujocoPlant, controller: Controller) -> str:
     """Why this run cannot take the compiled loop, or ``""`` when it can."""
-    common = compiled_loop.why_not(controller, sensed)
+    common = compiled_loop.why_not(controller)
     if common:
         return common
     if plant._forcing is not None and plant._forcing.state is not None:

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 
     from absmc.controllers.base import Controller
     from absmc.plants.compiled_loop import CompiledPeriods
+    from absmc.sensors import SensorStream
 
 #: Row of the time-only part (at t, t + h/2, t + h) that each RK4 stage takes.
 _TIME_ROW = (0, 1, 1, 2)
@@ -134,7 +135,8 @@ class PinocchioPlant(RobotPlant):
         return out
 
     def compiled_periods(self, controller: Controller, rec: dict, *, feed_applied: bool,
-                         sensed: bool, momentum: tuple[np.ndarray, np.ndarray] | None = None
+                         sensor: SensorStream | None = None,
+                         momentum: tuple[np.ndarray, np.ndarray] | None = None
                          ) -> CompiledPeriods | None:
         """The run's periods in one compiled loop (:mod:`absmc.plants.pinocchio_loop`), or None.
 
@@ -142,10 +144,10 @@ class PinocchioPlant(RobotPlant):
         """
         from absmc.plants import pinocchio_loop
 
-        if pinocchio_loop.why_not(self, controller, sensed):
+        if pinocchio_loop.why_not(self, controller):
             return None
         return pinocchio_loop.PinocchioPeriods(self, controller, rec, feed_applied=feed_applied,
-                                               momentum=momentum)
+                                               sensor=sensor, momentum=momentum)
 
     def saturate(self, tau: np.ndarray) -> np.ndarray:
         """τ clipped at the limits; τ itself without limits or when within them."""

@@ -25,9 +25,9 @@ if TYPE_CHECKING:
     from absmc.plants.pinocchio import PinocchioPlant
 
 
-def why_not(plant: PinocchioPlant, controller: Controller, sensed: bool) -> str:
+def why_not(plant: PinocchioPlant, controller: Controller) -> str:
     """Why this run cannot take the compiled loop, or ``""`` when it can."""
-    common = compiled_loop.why_not(controller, sensed)
+    common = compiled_loop.why_not(controller)
     if common:
         return common
     if plant._native is None:
