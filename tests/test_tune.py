@@ -269,3 +269,30 @@ def test_the_api_refuses_bad_input_before_writing(tmp_path):
     with pytest.raises(OutputError):
         absmc.tune("paper", "smc", out=Path("/proc/absmc-out"), budget=1, trials=1)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.xdist_group("dask")
+def test_tune_all_writes_one_gains_file_per_robot(tmp_path, paper, scheduler, capsys):
+    """scripts/tune_all.py: each controller tuned alike, their gains in one file per robot."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "tune_all.py"
+    spec = importlib.util.spec_from_file_location("tune_all", path)
+    tune_all = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tune_all)
+    out = tmp_path / "gains"
+    argv = ["--out", str(out), "--studies", str(tmp_path / "studies"), "--robots", "paper",
+            "--controllers", "pd_gravity,smc", "--budget", "2", "--trials", "1",
+            "--duration", "0.3", "--scheduler", scheduler]
+    assert tune_all.main(argv) == 0
+    gains = read_gains_file(out / "paper.toml", paper)
+    assert sorted(gains) == ["pd_gravity", "smc"]
+    for name in gains:
+        study = read_gains_file(tmp_path / "studies" / "paper" / name / "gains.toml", paper)
+        assert gains[name] == study[name]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["paper"]) == {"pd_gravity", "smc"}
+    assert tune_all.main(argv) == 0  # the studies reused, its own summary replaced
+    (out / "summary.json").write_text("{}")  # not the script's: refused, one line
+    assert tune_all.main(argv) == 1
+    assert "not written by scripts/tune_all.py" in capsys.readouterr().err

@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from absmc.bench.cache import CACHE_FILE, Cache, absmc_version, cell_key, robot_identity
 from absmc.bench.grid import BenchGrid, Cell, make_grid
 from absmc.bench.plants import plant_key
@@ -183,16 +185,23 @@ def robot_gains(grid: BenchGrid, spec: str, robot, gains_files=()) -> dict:
 
 def _compute(missing: list[tuple[Cell, str]], cache: Cache, scheduler, workers: int,
              progress: Progress | None) -> int:
-    """Run the ``missing`` cells on the cluster, caching each row as it arrives: the retried."""
+    """Run the ``missing`` cells on the cluster, caching each row as it arrives: the retried.
+
+    The cells go to the cluster in a fixed shuffle of the grid's order (whose first cells,
+    the 2-joint arm's, are its fastest), so that the pace of those done so far, which the
+    progress line's time left comes from, is the whole run's; rows are kept by key.
+    """
     from absmc.cluster import NO_WORKER_TIMEOUT_S, connected, run_tasks
 
+    shuffled = [missing[i] for i in np.random.default_rng(0).permutation(len(missing))]
+
     def arrived(index: int, row: dict) -> None:
-        cache.add(missing[index][1], row)
+        cache.add(shuffled[index][1], row)
 
     report = None if progress is None else (
         lambda done: progress("cells", done, len(missing)))
     with connected(scheduler, workers) as client:
-        _, retried = run_tasks(client, run_cell, [(c,) for c, _ in missing], progress=report,
+        _, retried = run_tasks(client, run_cell, [(c,) for c, _ in shuffled], progress=report,
                                no_worker_timeout=NO_WORKER_TIMEOUT_S,
                                scheduler=scheduler or "of the local cluster",
                                on_result=arrived)
