@@ -5,7 +5,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 DESIGN = ROOT / "docs" / "design.md"
 HEADING = re.compile(r"^#+\s*(?:§\s*)?(\d+(?:\.\d+)?)[.)\s]")
-CITATION = re.compile(r"design\.md §(\d+(?:\.\d+)?)")
+# "docs/design.md §8.7" in code and docs; "{doc}`../design` §14.1" in the site's guide pages
+CITATION = re.compile(r"(?:design\.md|\{doc\}`[./]*design`) §(\d+(?:\.\d+)?)")
 FORBIDDEN = ("SPEC §", "SPEC.md")
 MIN_PACKAGE_CITATIONS = 20
 REQUIRED_SECTIONS = {str(n) for n in range(1, 11)} | {f"3.{n}" for n in range(1, 6)}
@@ -43,7 +44,7 @@ def citing_files(root: Path) -> list[Path]:
     package = [f for f in files_under(root / "absmc") if f.suffix in (".py", ".cpp")]
     files = list(package)
     files += sorted((root / "scripts").glob("*.py"))
-    files += sorted((root / "docs").glob("*.md"))
+    files += sorted(f for f in (root / "docs").rglob("*.md") if "_build" not in f.parts)
     readme = root / "README.md"
     if readme.is_file():
         files.append(readme)
