@@ -101,13 +101,17 @@ def quiet_dask():
 def local_cluster():
     """A LocalCluster on 127.0.0.1 without workers yet: starting them may be interrupted.
 
-    Its worker processes run with :data:`LOCAL_WORKER_CONFIG`.
+    Its worker processes run with :data:`LOCAL_WORKER_CONFIG`. No dashboard; the HTTP
+    server the scheduler keeps all the same (health routes) listens on a free port of
+    127.0.0.1, not on 8787 of every interface, which a second cluster would find taken.
     """
     from distributed import LocalCluster
 
     try:
         return LocalCluster(n_workers=0, threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address=None,
+                            scheduler_kwargs={"dashboard": False,
+                                              "dashboard_address": "127.0.0.1:0"},
                             silence_logs=logging.CRITICAL, config=dict(LOCAL_WORKER_CONFIG))
     except OSError as exc:
         raise ConfigurationError(f"cannot start a local Dask cluster: {exc}") from None

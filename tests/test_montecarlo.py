@@ -103,3 +103,19 @@ def test_the_local_clusters_workers_run_with_a_quiet_event_loop():
         cluster.close()
     assert settings == montecarlo.LOCAL_WORKER_CONFIG
     assert "profile" not in callbacks and "heartbeat" in callbacks
+
+
+@pytest.mark.xdist_group("dask")
+def test_two_local_clusters_listen_on_loopback_ports_of_their_own(recwarn):
+    """No dashboard; the scheduler's HTTP server on a free port, not 8787 (a second warned)."""
+    from absmc.cluster import local_cluster
+
+    clusters = [local_cluster(), local_cluster()]
+    try:
+        ports = {(c.scheduler.http_server.address, c.scheduler.http_server.port)
+                 for c in clusters}
+    finally:
+        for c in clusters:
+            c.close()
+    assert len(ports) == 2 and all(host == "127.0.0.1" and port != 8787 for host, port in ports)
+    assert not [w for w in recwarn if "already in use" in str(w.message)]
