@@ -6,7 +6,8 @@ trials and the same objective, each study in its own folder under
 ``STUDIES/ROBOT/CONTROLLER`` (a rerun resumes or reuses it); then the best gains of every
 controller on a robot go into ``OUT/ROBOT.toml``, the file
 ``absmc bench --gains-file ROBOT=OUT/ROBOT.toml`` reads, and each one's scores (default
-rule and tuned, on the tuning and the held-out trials) into ``OUT/summary.json``.
+rule and tuned, on the tuning and the held-out trials) into ``OUT/summary.json``, with
+the held-out comparison as a table in ``OUT/summary.md``.
 
     python scripts/tune_all.py --out docs/benchmark/tuned-gains
     absmc bench --gains-file paper=docs/benchmark/tuned-gains/paper.toml \\
@@ -31,16 +32,19 @@ from absmc.gains_file import write_gains_file
 from absmc.output import write_atomically
 from absmc.tune.objective import PENALTY
 
-#: summary.json's first key: a file this script may replace.
+#: summary.json's first key, and summary.md's first line: files this script may replace.
 WRITER = "scripts/tune_all.py"
+MD_MARKER = f"<!-- written by {WRITER} -->"
 
 
 def _check_summary(path: Path) -> None:
-    """Refuse a summary.json at ``path`` that this script did not write."""
+    """Refuse a summary.json or summary.md at ``path`` that this script did not write."""
     if not path.exists():
         return
     try:
-        ours = json.loads(path.read_text()).get("written_by") == WRITER
+        text = path.read_text(encoding="utf-8")
+        ours = (json.loads(text).get("written_by") == WRITER if path.suffix == ".json"
+                else text.startswith(MD_MARKER))
     except (OSError, ValueError, AttributeError):
         ours = False
     if not ours:
@@ -78,6 +82,34 @@ def tune_robot(robot: str, controllers: list[str], out: Path, studies: Path, bud
     return summary
 
 
+def _held_out(entry: dict) -> str:
+    """One gain set's held-out score as a table cell: its 90th-percentile J, or infeasible."""
+    if entry["infeasible"]:
+        return f"infeasible ({entry['infeasible']}/{entry['trials']})"
+    return f"{entry['score']:.3g}"
+
+
+def summary_table(summary: dict) -> str:
+    """summary.md: per controller and robot, the held-out J of the default rule → tuned."""
+    robots = list(summary)
+    controllers = list(dict.fromkeys(c for r in robots for c in summary[r]))
+    lines = [MD_MARKER, "",
+             "Held-out trials' 90th-percentile J (docs/design.md §13.2), default rule → "
+             "tuned; infeasible: (trials with a divergence, fault or torque over a limit) / "
+             "trials.", "",
+             "| controller | " + " | ".join(robots) + " |",
+             "|---|" + "---|" * len(robots)]
+    for name in controllers:
+        cells = []
+        for robot in robots:
+            entry = summary[robot].get(name)
+            cells.append("—" if entry is None else
+                         f"{_held_out(entry['held_out']['default'])} → "
+                         f"{_held_out(entry['held_out']['tuned'])}")
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True,
@@ -100,6 +132,7 @@ def main(argv=None) -> int:
     summary = {}
     try:
         _check_summary(args.out / "summary.json")
+        _check_summary(args.out / "summary.md")
         args.out.mkdir(parents=True, exist_ok=True)
         for robot in args.robots.split(","):
             summary[robot] = tune_robot(robot, controllers, args.out, args.studies,
@@ -109,7 +142,10 @@ def main(argv=None) -> int:
         return 1
     text = json.dumps({"written_by": WRITER, **summary}, indent=1, default=str) + "\n"
     write_atomically(args.out / "summary.json", lambda tmp: tmp.write_text(text))
-    print(f"wrote {', '.join(f'{r}.toml' for r in summary)} and summary.json to {args.out}/")
+    table = summary_table(summary)
+    write_atomically(args.out / "summary.md", lambda tmp: tmp.write_text(table))
+    print(f"wrote {', '.join(f'{r}.toml' for r in summary)}, summary.json and summary.md "
+          f"to {args.out}/")
     return 0
 
 

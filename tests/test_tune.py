@@ -292,7 +292,13 @@ def test_tune_all_writes_one_gains_file_per_robot(tmp_path, paper, scheduler, ca
         assert gains[name] == study[name]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["paper"]) == {"pd_gravity", "smc"}
-    assert tune_all.main(argv) == 0  # the studies reused, its own summary replaced
-    (out / "summary.json").write_text("{}")  # not the script's: refused, one line
-    assert tune_all.main(argv) == 1
-    assert "not written by scripts/tune_all.py" in capsys.readouterr().err
+    table = (out / "summary.md").read_text()
+    held_out = summary["paper"]["smc"]["held_out"]["tuned"]
+    assert tune_all._held_out(held_out) in table.split("| `smc` |")[1].splitlines()[0]
+    assert tune_all.main(argv) == 0  # the studies reused, its own summaries replaced
+    for name in ("summary.json", "summary.md"):  # not the script's: refused, one line
+        before = (out / name).read_text()
+        (out / name).write_text("{}")
+        assert tune_all.main(argv) == 1
+        assert "not written by scripts/tune_all.py" in capsys.readouterr().err
+        (out / name).write_text(before)
