@@ -316,7 +316,7 @@ def mujoco_ur5(rounds: int) -> dict:
     ctrl = absmc.NDOABSMC(robot)
     ctrl.reset(setup.q0, np.zeros(robot.nv))
     run_plant.reset(setup.q0, np.zeros(robot.nv))
-    why_not = mujoco_loop.why_not(run_plant, ctrl, False)
+    why_not = mujoco_loop.why_not(run_plant, ctrl)
     run_s, bare_s, ratio = _paired_runs(run, bare, rounds)
     return {"run_s": run_s, "bare_mj_step_s": bare_s, "run_over_bare": ratio, "build_s": build,
             "substeps": substeps, "loop": "compiled" if not why_not else f"python ({why_not})"}
@@ -363,7 +363,7 @@ def pinocchio_ur5(rounds: int) -> dict:
                 rk4(q, v, tau, hs, None, None, k)
 
     ctrl, plant = started()
-    why_not = pinocchio_loop.why_not(plant, ctrl, False)
+    why_not = pinocchio_loop.why_not(plant, ctrl)
     if plant._native is None or ctrl.native_step is None:
         return {"skipped": f"absmc._native is not in use ({why_not})"}
     run()

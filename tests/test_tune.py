@@ -11,6 +11,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import absmc
@@ -151,6 +152,41 @@ def test_another_configuration_s_study_is_refused(tmp_path, paper):
     assert len(completed(Record(tmp_path / "study.db", CONFIG).study)) == 1
 
 
+def test_a_rate_limited_tune_runs_its_trials_behind_the_drive_s_safety_layer(tmp_path, paper):
+    from absmc.safety import Safety
+    from absmc.tune.trial import run_candidate_trial, scenario
+
+    limited = replace(CONFIG, budget=1, rate_limit_per_s=5.0)
+    law = Gains.for_robot(paper)
+    drive = scenario(limited, law, 0, paper).safety
+    assert drive == Safety.rate_limited_drive(paper, 5.0)
+    assert drive.torque_rate_limit == tuple(5.0 * paper.effort_limit)
+    assert scenario(CONFIG, law, 0, paper).safety is None
+    free, slow = (run_candidate_trial(c, law, 0) for c in (
+        CONFIG, replace(CONFIG, rate_limit_per_s=0.05)))  # 20 s from zero to full torque
+    assert free.feasible and slow.cost != free.cost
+    # a study's identity: unchanged without the limit (earlier studies resume), and the
+    # limit is part of it with one
+    assert "rate_limit_per_s" not in CONFIG.identity()
+    _study(tmp_path, limited, paper)
+    with pytest.raises(ConfigurationError, match="rate_limit_per_s"):
+        Record(tmp_path / "study.db", replace(limited, rate_limit_per_s=0.0))
+
+
+def test_a_rate_limited_drive_needs_a_rate_and_effort_limits(paper):
+    from absmc.safety import Safety
+
+    for bad in (0.0, -1.0, float("inf"), float("nan"), True):
+        with pytest.raises(ConfigurationError, match="finite number > 0"):
+            Safety.rate_limited_drive(paper, bad)
+    unlimited = paper.copy()
+    unlimited.model.effortLimit = np.zeros(paper.nv)  # a URDF without limits
+    with pytest.raises(ConfigurationError, match="some joints have none"):
+        Safety.rate_limited_drive(unlimited, 5.0)
+    with pytest.raises(ConfigurationError, match="rate limit = -1"):
+        replace(CONFIG, rate_limit_per_s=-1.0)
+
+
 # ------------------------------------------------------------------ on a cluster, the files
 @pytest.fixture(scope="module")
 def scheduler():
@@ -219,6 +255,7 @@ def _fails(capsys, argv: list[str], needle: str) -> str:
     (["--controller", "smc", "--trials", "0"], "--trials: '0' must be a whole number ≥ 1"),
     (["--controller", "smc", "--sampler", "grid"], "invalid choice: 'grid'"),
     (["--controller", "smc", "--scheduler", "http://x"], "not a Dask scheduler address"),
+    (["--controller", "smc", "--rate-limit", "-1"], "--rate-limit: '-1'"),
 ])
 def test_bad_flags_are_one_line_and_write_nothing(tmp_path, capsys, flags, needle):
     out = tmp_path / "out"

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from absmc.disturbances import ConstantDisturbance, Disturbance, ViscousFriction
-from absmc.errors import ConfigurationError
 from absmc.safety import Safety
 from absmc.sensors import IDEAL, Sensor
 
@@ -174,13 +173,7 @@ class RateLimited(BenchScenario):
 
     def safety(self, robot) -> Safety:
         """Effort saturation and the torque-rate limit of each joint."""
-        limit = np.asarray(robot.effort_limit, dtype=float)
-        if not np.all(np.isfinite(limit)):
-            raise ConfigurationError(f"robot {robot.name}: the rate_limited scenario scales "
-                                     "its torque-rate limit to the effort limits, and some "
-                                     "joints have none")
-        return Safety(effort_limit=True,
-                      torque_rate_limit=tuple(float(x) for x in self.rate_per_s * limit))
+        return Safety.rate_limited_drive(robot, self.rate_per_s)
 
 
 #: The scenarios by name, in the bench's order.

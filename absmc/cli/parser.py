@@ -297,6 +297,10 @@ def _tune_parser(sub) -> None:
                    help="each trial's payload drawn in [0, KG] [kg] (default 0.5)")
     p.add_argument("--delay", type=_non_negative_int, default=1, metavar="STEPS",
                    help="measurement delay in control periods (default 1)")
+    p.add_argument("--rate-limit", type=_non_negative_float, default=0.0, metavar="PER_S",
+                   help="tune for a rate-limited drive: a safety layer saturating τ and "
+                        "limiting |dτ/dt| to PER_S × each effort limit per second (absmc "
+                        "bench's rate_limited: 5); default 0: none")
     _plant_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/tune-ROBOT-CONTROLLER)")

@@ -60,7 +60,8 @@ def _tune_config(args):
                       trials=args.trials, seed=args.seed, duration=args.duration,
                       mass_error=mass_error / 100.0, q_noise_std=args.q_noise,
                       v_noise_std=args.v_noise, payload_kg=args.payload,
-                      delay_steps=args.delay, sampler=args.sampler, batch=args.batch,
+                      delay_steps=args.delay, rate_limit_per_s=args.rate_limit,
+                      sampler=args.sampler, batch=args.batch,
                       held_out=args.held_out,
                       joints=joints if isinstance(joints, str) else tuple(joints),
                       mount_fixed=args.mount_fixed, plant=plant).absolute()

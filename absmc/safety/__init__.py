@@ -103,6 +103,29 @@ class Safety:
             raise ConfigurationError(f"safety hold_periods = {self.hold_periods!r} must be an "
                                      "integer ≥ 0")
 
+    @classmethod
+    def rate_limited_drive(cls, robot: Robot, rate_per_s: float) -> Safety:
+        """Effort saturation and |dτ_j/dt| ≤ ``rate_per_s`` · τ_lim,j on every joint of ``robot``.
+
+        The drive of ``absmc bench``'s ``rate_limited`` scenario and of ``absmc tune
+        --rate-limit`` (docs/design.md §14.1): ``rate_per_s`` [1/s] is the torque rate as a
+        multiple of each joint's effort limit per second (5: 0.2 s from zero to full torque).
+
+        Raises:
+            ConfigurationError: ``rate_per_s`` is not a finite number > 0, or a joint of
+                ``robot`` has no effort limit to scale.
+        """
+        if isinstance(rate_per_s, bool) or not (np.isfinite(rate_per_s) and rate_per_s > 0):
+            raise ConfigurationError(f"torque-rate limit of {rate_per_s!r} × the effort limits "
+                                     "per second must be a finite number > 0 [1/s]")
+        limit = np.asarray(robot.effort_limit, dtype=float)
+        if not np.all(np.isfinite(limit)):
+            raise ConfigurationError(f"robot {robot.name}: a rate-limited drive scales its "
+                                     "torque-rate limit to the effort limits, and some joints "
+                                     "have none")
+        return cls(effort_limit=True,
+                   torque_rate_limit=tuple(float(x) for x in rate_per_s * limit))
+
     def limits(self, robot: Robot, dt: float) -> dict[str, np.ndarray]:
         """The per-joint arrays of the compiled layer for ``robot`` at period ``dt`` [s].
 

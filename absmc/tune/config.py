@@ -6,6 +6,8 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from absmc.errors import ConfigurationError
 
 #: The samplers of ``--sampler``: Optuna's seeded TPE (the default) and CMA-ES.
@@ -40,6 +42,9 @@ class TuneConfig:
         v_noise_std: Velocity noise std [rad/s].
         payload_kg: Largest payload [kg]: each trial draws its own from [0, payload_kg].
         delay_steps: Measurement delay [control periods].
+        rate_limit_per_s: A rate-limited drive behind the controller: the safety layer of
+            :meth:`absmc.Safety.rate_limited_drive` with this torque rate per second as a
+            multiple of each effort limit [1/s]; 0: none (the plant saturates τ).
         sampler: ``"tpe"`` or ``"cmaes"`` (:data:`SAMPLERS`).
         batch: Candidates per batch (:data:`BATCH`); part of the study's identity.
         held_out: Held-out trials of the comparison (seeds ``seed + HELD_OUT_OFFSET + i``);
@@ -61,6 +66,7 @@ class TuneConfig:
     v_noise_std: float = 1e-4
     payload_kg: float = 0.5
     delay_steps: int = 1
+    rate_limit_per_s: float = 0.0
     sampler: str = "tpe"
     batch: int = BATCH
     held_out: int | None = None
@@ -82,6 +88,10 @@ class TuneConfig:
         if self.held_out is not None:
             _whole(self.held_out, 1, "held-out trials")
         check_seed(self.seed)
+        rate = self.rate_limit_per_s
+        if isinstance(rate, bool) or not (np.isfinite(rate) and rate >= 0):
+            raise ConfigurationError(f"rate limit = {rate!r} must be a finite number ≥ 0 "
+                                     "[1/s] (0: none)")
         if self.sampler not in SAMPLERS:
             raise ConfigurationError(f"sampler {self.sampler!r}: choose from "
                                      f"{', '.join(SAMPLERS)}")
@@ -112,6 +122,8 @@ class TuneConfig:
         """
         doc = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                if f.name not in ("budget", "held_out")}
+        if not doc["rate_limit_per_s"]:  # added later: studies without it resume as they were
+            del doc["rate_limit_per_s"]
         doc["joints"] = doc["joints"] if isinstance(doc["joints"], str) else list(doc["joints"])
         doc["plant"] = None if self.plant is None else repr(self.plant)
         return doc

@@ -29,12 +29,15 @@ def payload(config: TuneConfig, seed: int) -> float:
     return float(np.random.default_rng([seed, PAYLOAD_STREAM]).uniform(0.0, config.payload_kg))
 
 
-def scenario(config: TuneConfig, gains, seed: int):
+def scenario(config: TuneConfig, gains, seed: int, robot):
     """The :class:`absmc.track.TrackScenario` of the trial of ``seed`` with ``gains``."""
+    from absmc.safety import Safety
     from absmc.sensors import Sensor
     from absmc.track import TrackScenario
 
+    rate = config.rate_limit_per_s
     return TrackScenario(
+        safety=Safety.rate_limited_drive(robot, rate) if rate else None,
         duration=config.duration, dt=config.dt, seed=seed, controllers=(config.controller,),
         payload_kg=payload(config, seed), mass_error=config.mass_error,
         sensor=Sensor(q_noise_std=config.q_noise_std, v_noise_std=config.v_noise_std,
@@ -70,7 +73,7 @@ def _run(config: TuneConfig, gains, seed: int, robot) -> TrialCost:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            setup, _, results = run_track(robot, scenario(config, gains, seed))
+            setup, _, results = run_track(robot, scenario(config, gains, seed, robot))
     except GainsError as exc:
         return TrialCost.infeasible(seed, f"gains refused: {exc}")
     except ConfigurationError:
