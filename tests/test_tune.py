@@ -152,6 +152,25 @@ def test_another_configuration_s_study_is_refused(tmp_path, paper):
     assert len(completed(Record(tmp_path / "study.db", CONFIG).study)) == 1
 
 
+def test_a_failed_record_write_is_an_output_error_not_a_lost_candidate(tmp_path, monkeypatch):
+    """The writer thread's error comes back at the next flush (or add, or close)."""
+    import importlib
+
+    record_module = importlib.import_module("absmc.tune.record")  # absmc.tune: the function
+
+    def full(*_):
+        raise OSError("disk full")
+
+    record = Record(tmp_path / "study.db", CONFIG)
+    monkeypatch.setattr(record_module, "add", full)
+    record.add(0, {}, {"factors": {}})
+    with pytest.raises(OutputError, match="disk full"):
+        record.flush()
+    record.add(1, {}, {"factors": {}})
+    with pytest.raises(OutputError, match="disk full"):
+        record.close()
+
+
 def test_a_rate_limited_tune_runs_its_trials_behind_the_drive_s_safety_layer(tmp_path, paper):
     from absmc.safety import Safety
     from absmc.tune.trial import run_candidate_trial, scenario

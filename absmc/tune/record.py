@@ -4,7 +4,10 @@ Each evaluated candidate is a trial of the study ``absmc-tune`` in ``OUT/study.d
 params the factors, its value the score, its user attributes its candidate number, its
 feasibility and each trial's cost. A candidate is written once, complete, when its trials
 are in (one transaction: Optuna's enqueue, ask, attribute writes and tell were four and
-cost 3 × more, about 13 % of a small tune's trials, scripts/benchmark.py); a candidate an
+cost 3 × more, about 13 % of a small tune's trials, scripts/benchmark.py), by the
+record's writer thread while the next batch runs on the cluster (a write is some 16 ms of
+Optuna's and SQLAlchemy's, as much as a UR5 trial's tenth on the compiled loop); closing
+the record waits for every write, also after an interruption. A candidate an
 interruption cut short is not in the record and is evaluated anew. A trial some other
 writer left RUNNING is marked FAIL when the study is opened. The record is what a resumed
 study reads; which candidate comes next is the sampler's, replayed from the record
@@ -14,7 +17,9 @@ study reads; which candidate comes next is the sampler's, replayed from the reco
 from __future__ import annotations
 
 import json
+import queue
 import sqlite3
+import threading
 from pathlib import Path
 
 from absmc.errors import ConfigurationError, OutputError
@@ -43,7 +48,8 @@ class Record:
             the file is refused.
 
     Attributes:
-        study: The Optuna study.
+        study: The Optuna study (read it before the first :meth:`add`, or after
+            :meth:`flush`).
 
     Raises:
         ConfigurationError: The file holds a study of another tune.
@@ -51,6 +57,9 @@ class Record:
     """
 
     def __init__(self, path: Path, config: TuneConfig):
+        self._writes: queue.Queue = queue.Queue()
+        self._writer: threading.Thread | None = None
+        self._failed: BaseException | None = None
         optuna = _optuna()
         try:
             self._storage = optuna.storages.RDBStorage(f"sqlite:///{path}")
@@ -69,9 +78,62 @@ class Record:
             self.close()
             raise
 
+    def add(self, number: int, distributions: dict, entry: dict) -> None:
+        """Write candidate ``number`` (:func:`add`) in the writer thread, in order.
+
+        Raises:
+            OutputError: An earlier write failed.
+        """
+        self._raise_failed()
+        if self._writer is None:
+            self._writer = threading.Thread(target=self._write, name="absmc-tune-record",
+                                            daemon=True)
+            self._writer.start()
+        self._writes.put((number, distributions, entry))
+
+    def flush(self) -> None:
+        """Wait until every candidate given to :meth:`add` is written.
+
+        Raises:
+            OutputError: A write failed (the candidates after it are not written).
+        """
+        self._writes.join()
+        self._raise_failed()
+
     def close(self) -> None:
-        """Release the database's connections (before the file is copied or moved)."""
-        self._storage.engine.dispose()
+        """Write what is pending, then release the database (before it is copied or moved).
+
+        Raises:
+            OutputError: A write failed.
+        """
+        try:
+            if self._writer is not None:
+                self._writes.join()
+                self._writes.put(None)
+                self._writer.join()
+                self._writer = None
+        finally:
+            self._storage.engine.dispose()
+        self._raise_failed()
+
+    def _write(self) -> None:
+        """The writer thread: each queued candidate into the study, until ``None``."""
+        while (item := self._writes.get()) is not None:
+            try:
+                if self._failed is None:
+                    add(self.study, *item)
+            except BaseException as exc:  # reported by the next add, flush or close
+                self._failed = exc
+            finally:
+                self._writes.task_done()
+        self._writes.task_done()
+
+    def _raise_failed(self) -> None:
+        """Raise the failed write's error as an OutputError, once."""
+        if self._failed is not None:
+            exc, self._failed = self._failed, None
+            raise OutputError(f"cannot write the study's record: {type(exc).__name__}: "
+                              f"{exc}") from None
 
 
 def _identity(config: TuneConfig) -> dict:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from absmc.errors import ConfigurationError, GainsError
 from absmc.tune.config import TuneConfig
 from absmc.tune.objective import TrialCost, score
-from absmc.tune.record import Record, add, completed
+from absmc.tune.record import Record, completed
 from absmc.tune.space import SearchSpace
 from absmc.tune.trial import run_candidate_trial
 
@@ -104,6 +104,7 @@ def run_study(config: TuneConfig, space: SearchSpace, record: Record, run_tasks:
                 shadow.tell(asked[k - start], done[k]["score"])
             if progress is not None:
                 progress(numbers[-1] + 1, done)
+    record.flush()
     times.sampler += time.perf_counter() - tic
     return {k: done[k] for k in range(config.budget)}, times
 
@@ -142,7 +143,7 @@ def _evaluate(config: TuneConfig, space: SearchSpace, record: Record, run_tasks:
                   for i in range(config.trials)])
         times.trials += sum(c.elapsed_s for c in costs)
         out[k] = entry(f, costs)
-        add(record.study, k, space.distributions(), out[k])
+        record.add(k, space.distributions(), out[k])
     times.sampler += time.perf_counter() - tic
     return out
 
