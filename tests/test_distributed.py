@@ -23,8 +23,9 @@ import absmc.montecarlo as montecarlo
 from absmc.montecarlo import MonteCarloConfig, retried_line, run_sweep, write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Six trials of about 1 s each on one core: long enough to kill a worker mid-trial.
-CONFIG = MonteCarloConfig(robot="paper", trials=6, duration=15.0, seed=3,
+#: Six trials of about 2 s each on one core (the compiled loop, sensor included): long
+#: enough to kill a worker mid-trial.
+CONFIG = MonteCarloConfig(robot="paper", trials=6, duration=60.0, seed=3,
                           controllers=("ndo_absmc", "smc"))
 ARGS = ["paper", "-n", str(CONFIG.trials), "--duration", f"{CONFIG.duration:g}",
         "--seed", str(CONFIG.seed), "--controller", ",".join(CONFIG.controllers)]

@@ -398,7 +398,8 @@ def test_the_viewer_server_stops_by_itself_when_absmc_is_killed(tmp_path):
 @pytest.mark.xdist_group("dask")
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=lambda n: n.name)
 def test_a_signal_mid_sweep_stops_the_local_cluster(tmp_path, signum):
-    proc = _absmc("montecarlo", "paper", "-n", "40", "--duration", "1", "--workers", "1",
+    # 400 trials: some 20 s on the compiled loop, so the signal comes mid-sweep
+    proc = _absmc("montecarlo", "paper", "-n", "400", "--duration", "1", "--workers", "1",
                   "--out", "out", cwd=tmp_path)
     try:
         deadline = time.monotonic() + 60

@@ -13,8 +13,9 @@ from test_distributed import HandStartedCluster, _kill_mid_trial
 import absmc
 
 #: Trials of a second or more on one core: long enough to see one in flight on a worker
-#: whose compute thread holds the GIL (its replies to call_stack come late), and kill it.
-TUNE = dict(budget=4, trials=2, seed=5, duration=12.0, batch=4)
+#: whose compute thread holds the GIL (its replies to call_stack come late), and kill it
+#: (the paper arm's trial on the compiled loop, sensor included: about 1.5 s for 120 s).
+TUNE = dict(budget=4, trials=2, seed=5, duration=120.0, batch=4)
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("dask")]
 
