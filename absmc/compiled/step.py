@@ -72,8 +72,9 @@ def choose_path(robot: Robot, python_reason: str = "", *, fixable: bool = False)
         return StepPath(NATIVE, "")
     reason = bridge.unavailable_reason(robot.model)
     if bridge.fixable(reason):
-        _warn_once(f"the control step calls Pinocchio's Python bindings, about 1.6× slower: "
-                   f"{reason}")
+        # (b)/(a) 3.1–4.6 on the bindings against 1.1–1.2 native (scripts/benchmark.py)
+        _warn_once(f"the control step calls Pinocchio's Python bindings, about 3× slower "
+                   f"than absmc's C++ extension: {reason}")
     return StepPath(BINDINGS, reason)
 
 
