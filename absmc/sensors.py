@@ -121,7 +121,7 @@ class SensorStream:
     """
 
     def __init__(self, sensor: Sensor, robot: Robot, rows: int):
-        self.sensor, self.robot = sensor, robot
+        self.robot = robot
         self.delay = int(sensor.delay_steps)
         m = robot.model
         self.quantised = np.array([m.joints[i].idx_q for i in range(1, m.njoints)

@@ -1,4 +1,7 @@
-"""The argument types of the ``absmc`` parser: checked numbers, seeds, addresses."""
+"""The argument types of the ``absmc`` parser: checked numbers, seeds, addresses.
+
+And the cluster flags the sweeps share (montecarlo, tune, bench): :func:`cluster_arguments`.
+"""
 
 from __future__ import annotations
 
@@ -70,3 +73,11 @@ def _scheduler(text: str) -> str:
         return scheduler_address(text)
     except ConfigurationError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def cluster_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``--scheduler`` and ``--workers``: where a sweep's tasks run."""
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default: a LocalCluster here)")
+    p.add_argument("--workers", type=_positive_int, default=2,
+                   help="LocalCluster worker processes (≥ 1)")

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from absmc.cli.argtypes import _positive_float, _positive_int, _scheduler
+from absmc.cli.argtypes import _positive_float, cluster_arguments
 from absmc.cli.options import DEFAULT_OUT, _default_out
 from absmc.cli.signals import _stop
 
@@ -98,10 +98,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/bench); an earlier bench's "
                         "is reused: only cells not in its cache run")
-    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
-                   help="a running Dask scheduler (default: a LocalCluster here)")
-    p.add_argument("--workers", type=_positive_int, default=2,
-                   help="LocalCluster worker processes (≥ 1)")
+    cluster_arguments(p)
     p.set_defaults(func=_cmd_bench)
 
 

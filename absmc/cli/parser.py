@@ -11,8 +11,8 @@ from absmc.cli.argtypes import (
     _positive_float,
     _positive_int,
     _rate_limit,
-    _scheduler,
     _seed,
+    cluster_arguments,
 )
 from absmc.cli.bench import add_parser as _bench_parser
 from absmc.cli.check import _cmd_check
@@ -252,10 +252,7 @@ def _montecarlo_parser(sub) -> None:
     p.add_argument("--controller", default="ndo_absmc,absmc",
                    help=f"controllers, comma-separated, or all: {_controllers()}")
     _gains_file_argument(p, shared="the default rule")
-    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
-                   help="a running Dask scheduler (default: a LocalCluster here)")
-    p.add_argument("--workers", type=_positive_int, default=2,
-                   help="LocalCluster worker processes (≥ 1)")
+    cluster_arguments(p)
     p.set_defaults(func=_cmd_montecarlo)
 
 
@@ -304,10 +301,7 @@ def _tune_parser(sub) -> None:
     _plant_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {DEFAULT_OUT}/tune-ROBOT-CONTROLLER)")
-    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
-                   help="a running Dask scheduler (default: a LocalCluster here)")
-    p.add_argument("--workers", type=_positive_int, default=2,
-                   help="LocalCluster worker processes (≥ 1)")
+    cluster_arguments(p)
     p.set_defaults(func=_cmd_tune)
 
 

@@ -107,8 +107,7 @@ class Record:
             OutputError: A write failed.
         """
         try:
-            if self._writer is not None:
-                self._writes.join()
+            if self._writer is not None:  # it writes what is queued, then stops at None
                 self._writes.put(None)
                 self._writer.join()
                 self._writer = None
