@@ -5,8 +5,8 @@ params the factors, its value the score, its user attributes its candidate numbe
 feasibility and each trial's cost. A candidate is written once, complete, when its trials
 are in (one transaction: Optuna's enqueue, ask, attribute writes and tell were four and
 cost 3 × more, about 13 % of a small tune's trials, scripts/benchmark.py), by the
-record's writer thread while the next batch runs on the cluster (a write is some 16 ms of
-Optuna's and SQLAlchemy's, as much as a UR5 trial's tenth on the compiled loop); closing
+record's writer thread while the next batch runs on the cluster (a write is Optuna's and
+SQLAlchemy's work of tens of milliseconds, against a UR5 trial of some 0.15 s); closing
 the record waits for every write, also after an interruption. A candidate an
 interruption cut short is not in the record and is evaluated anew. A trial some other
 writer left RUNNING is marked FAIL when the study is opened. The record is what a resumed
